@@ -1,0 +1,1 @@
+"""dvl drivers: one module per product protocol."""

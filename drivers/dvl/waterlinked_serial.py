@@ -1,0 +1,302 @@
+"""Water Linked DVL-A50/A125 serial protocol (2.x): ``wrz`` velocity and ``wrp`` position lines.
+
+Frame: ``w`` + direction (``r`` from the DVL) + command char + ``,fields…`` + ``*xx`` + LF or
+CR LF, where ``xx`` is the CRC-8 (poly 0x07, init 0, no reflection, xorout 0) of every byte
+before ``*`` in lower-case hex. Reference: Water Linked ``docs/dvl/dvl-protocol.md``.
+
+* ``wrz,vx,vy,vz,valid,altitude,fom,cov,tov,tot,time,status``: m/s, y/n, m, m/s, 9 values
+  ``;``-separated (m/s)², Unix µs, Unix µs, ms, status bit 0 = high temperature →
+  :class:`~drivers.samples.VelocitySample` (``status`` kept; a warning does not clear ``valid``).
+* ``wrp,time_stamp,x,y,z,pos_std,roll,pitch,yaw,status``: s, m (z down), m, deg, 0 ok/1 error
+  → :class:`~drivers.samples.PositionSample` (angles converted to rad, ``valid`` = status 0).
+* ``wru`` (per-transducer) and the replies ``wra``/``wrv``/``wrw``/``wrc`` count as good frames
+  and carry no sample; ``wrn`` (nak), ``wr?`` (malformed) and ``wr!`` (bad checksum) count as
+  good frames and as ``device_errors``.
+
+The DVL's axes are its own body frame (x forward at the LED, y starboard, z down), or the
+vehicle's when its ``mounting_rotation_offset`` is configured: set that on the DVL so that the
+samples are in the vehicle body frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from drivers.base import LineParser, Sample, SerialOptions, StreamDriver
+from drivers.samples import PositionSample, VelocitySample
+from drivers.transport import Transport
+
+__all__ = [
+    "WaterLinkedSerialDvl",
+    "WaterLinkedSerialOptions",
+    "WaterLinkedSerialParser",
+    "crc8",
+    "encode_command",
+    "encode_wrp",
+    "encode_wrz",
+]
+
+
+def _crc8_table() -> list[int]:
+    table = []
+    for byte in range(256):
+        c = byte
+        for _ in range(8):
+            c = ((c << 1) ^ 0x07) & 0xFF if c & 0x80 else (c << 1) & 0xFF
+        table.append(c)
+    return table
+
+
+_CRC8 = _crc8_table()
+
+
+def crc8(data: bytes) -> int:
+    """CRC-8 (poly 0x07, init 0x00, no reflection, xorout 0x00; check("123456789") = 0xF4)."""
+    c = 0
+    for b in data:
+        c = _CRC8[c ^ b]
+    return c
+
+
+def _frame(body: str) -> bytes:
+    raw = body.encode("ascii")
+    return raw + b"*%02x\r\n" % crc8(raw)
+
+
+def encode_command(command: str) -> bytes:
+    """A command line with its checksum, e.g. ``encode_command("wcr")`` → ``b"wcr*xx\\r\\n"``."""
+    return _frame(command)
+
+
+def encode_wrz(
+    vx: float,
+    vy: float,
+    vz: float,
+    valid: bool = True,
+    altitude: float = 1.0,
+    fom: float = 0.002,
+    cov: Sequence[float] | None = None,
+    time_of_validity: int = 0,
+    time_of_transmission: int = 0,
+    time_ms: float = 100.0,
+    status: int = 0,
+) -> bytes:
+    """Encode a ``wrz`` velocity report as the DVL sends it.
+
+    Parameters
+    ----------
+    vx, vy, vz : float
+        Velocity in the DVL frame (x forward, y starboard, z down), m/s.
+    valid : bool
+        Bottom lock.
+    altitude : float
+        Altitude above the bottom, m (the DVL sends -1 without lock).
+    fom : float
+        Figure of merit, m/s.
+    cov : sequence of 9 floats, optional
+        Row-major velocity covariance, (m/s)²; zeros by default.
+    time_of_validity, time_of_transmission : int
+        Unix time, µs.
+    time_ms : float
+        Time since the previous report, ms.
+    status : int
+        Status bits (bit 0 = high temperature).
+
+    Returns
+    -------
+    bytes
+        One CR LF-terminated line.
+    """
+    cov = [0.0] * 9 if cov is None else list(cov)
+    body = "wrz,{:.3f},{:.3f},{:.3f},{},{:.2f},{:.3f},{},{:d},{:d},{:.2f},{:d}".format(
+        vx,
+        vy,
+        vz,
+        "y" if valid else "n",
+        altitude,
+        fom,
+        ";".join(f"{c:g}" for c in cov),
+        time_of_validity,
+        time_of_transmission,
+        time_ms,
+        status,
+    )
+    return _frame(body)
+
+
+def encode_wrp(
+    x: float,
+    y: float,
+    z: float,
+    std: float = 0.1,
+    roll: float = 0.0,
+    pitch: float = 0.0,
+    yaw: float = 0.0,
+    time_stamp: float = 0.0,
+    status: int = 0,
+) -> bytes:
+    """Encode a ``wrp`` dead-reckoning report.
+
+    Parameters
+    ----------
+    x, y, z : float
+        Position in the DVL's local frame (z down), m.
+    std : float
+        Position standard deviation, m.
+    roll, pitch, yaw : float
+        Attitude, rad (sent in degrees).
+    time_stamp : float
+        Report time, s.
+    status : int
+        0 ok, 1 error.
+    """
+    r, p, w = (math.degrees(a) for a in (roll, pitch, yaw))
+    body = f"wrp,{time_stamp:.3f},{x:.2f},{y:.2f},{z:.2f},{std:.3g},{r:.1f},{p:.1f},{w:.1f},{status:d}"
+    return _frame(body)
+
+
+_REPLY_ERRORS = frozenset(b"n?!")
+
+
+class WaterLinkedSerialParser(LineParser):
+    """Sans-IO parser of the Water Linked serial output.
+
+    A line may start with garbage (a cut frame, line noise): the parser tries every ``wr``
+    in the line and keeps the first candidate whose CRC and fields are good.
+
+    Attributes
+    ----------
+    responses : deque of (str, list of str)
+        The last command replies (``"a"``, ``"n"``, ``"v"``, …, with their fields), newest last.
+    """
+
+    max_line = 512
+
+    def __init__(self, max_buffer: int = 4096, stats=None) -> None:
+        super().__init__(max_buffer, stats)
+        self.responses: deque[tuple[str, list[str]]] = deque(maxlen=16)
+
+    def _parse_line(self, line: bytes, t: float) -> tuple[list[Sample], int] | None:
+        star = len(line) - 3
+        if star < 3 or line[star] != 0x2A:  # '*'
+            return None
+        try:
+            want = int(line[star + 1 :], 16)
+        except ValueError:
+            return None
+        start = line.find(b"wr")
+        while 0 <= start < star:
+            if crc8(line[start:star]) == want:
+                samples = self._decode(line[start:star], t)
+                if samples is not None:
+                    return samples, start
+            start = line.find(b"wr", start + 1)
+        return None
+
+    def _decode(self, body: bytes, t: float) -> list[Sample] | None:
+        try:
+            text = body.decode("ascii")
+        except UnicodeDecodeError:
+            return None
+        if len(text) < 3 or (len(text) > 3 and text[3] != ","):
+            return None
+        cmd = text[2]
+        fields = text[4:].split(",") if len(text) > 3 else []
+        try:
+            if cmd == "z":
+                return [self._velocity(fields, t)]
+            if cmd == "p":
+                return [self._position(fields, t)]
+        except (ValueError, IndexError):
+            return None
+        if cmd == "u":
+            return []
+        self.responses.append((cmd, fields))
+        if ord(cmd) in _REPLY_ERRORS:
+            self.stats.device_errors += 1
+        return []
+
+    @staticmethod
+    def _velocity(f: list[str], t: float) -> VelocitySample:
+        if len(f) < 11 or f[3] not in ("y", "n") or len(f[6].split(";")) != 9:
+            raise ValueError("wrz: bad fields")
+        vx, vy, vz, altitude, fom = (float(f[i]) for i in (0, 1, 2, 4, 5))
+        return VelocitySample(
+            t=t,
+            vx=vx,
+            vy=vy,
+            vz=vz,
+            valid=f[3] == "y",
+            altitude=altitude if altitude >= 0 else math.nan,
+            fom=fom,
+            status=int(f[10]),
+        )
+
+    @staticmethod
+    def _position(f: list[str], t: float) -> PositionSample:
+        if len(f) < 9:
+            raise ValueError("wrp: bad fields")
+        _, x, y, z, std, roll, pitch, yaw = (float(v) for v in f[:8])
+        status = int(f[8])
+        return PositionSample(
+            t=t,
+            x=x,
+            y=y,
+            z=z,
+            valid=status == 0,
+            std=std,
+            yaw=math.radians(yaw),
+            roll=math.radians(roll),
+            pitch=math.radians(pitch),
+            status=status,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class WaterLinkedSerialOptions(SerialOptions):
+    """Options of :class:`WaterLinkedSerialDvl` (see :class:`~drivers.base.SerialOptions`).
+
+    Attributes
+    ----------
+    baudrate : int
+        Line speed, bit/s (the DVL's default 115200).
+    """
+
+    baudrate: int = 115200
+
+
+class WaterLinkedSerialDvl(StreamDriver):
+    """Water Linked DVL on its serial port; main samples :class:`VelocitySample`, also
+    :class:`PositionSample` (``latest(PositionSample)``)."""
+
+    kind = "dvl"
+    Options = WaterLinkedSerialOptions
+    sample_type = VelocitySample
+    options: WaterLinkedSerialOptions
+    parser: WaterLinkedSerialParser
+
+    def _make_parser(self) -> WaterLinkedSerialParser:
+        return WaterLinkedSerialParser(self.options.max_buffer, self.stats)
+
+    async def _open_transport(self) -> Transport:
+        return await self.options.open_transport()
+
+    def _after_feed(self) -> None:
+        while self.parser.responses:
+            self._deliver(self.parser.responses.popleft())
+
+    async def reset_dead_reckoning(self, timeout: float = 1.0) -> bool:
+        """Send ``wcr``; True on ack (``wra``), False on nak (``wrn``).
+
+        Raises
+        ------
+        DriverTimeoutError
+            No ack or nak within ``timeout`` (s).
+        TransportError
+            Not connected.
+        """
+        cmd, _ = await self._request(encode_command("wcr"), lambda r: r[0] in ("a", "n"), timeout)
+        return cmd == "a"

@@ -1,0 +1,1 @@
+"""gyro drivers: one module per product protocol."""

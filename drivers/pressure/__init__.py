@@ -1,0 +1,1 @@
+"""pressure drivers: one module per product protocol."""
