@@ -1,0 +1,320 @@
+"""Water Linked DVL-A50/A125 JSON protocol over TCP (port 16171, ``json_v3.x``).
+
+One JSON object per line (LF). Objects are told apart by their ``type`` only:
+
+* ``"velocity"``: ``vx, vy, vz`` (m/s), ``velocity_valid``, ``altitude`` (m, -1 without lock),
+  ``fom`` (m/s), ``status`` → :class:`~drivers.samples.VelocitySample`.
+* ``"position_local"``: ``x, y, z`` (m, z down), ``std`` (m), ``roll, pitch, yaw`` (deg),
+  ``status`` (0 ok) → :class:`~drivers.samples.PositionSample` (angles in rad).
+* ``"response"``: a command reply (``response_to``, ``success``, ``error_message``, ``result``);
+  kept in :attr:`WaterLinkedJsonParser.responses`, ``success: false`` counted in
+  ``device_errors``.
+* any other ``type`` counts as a good frame and is ignored; a line that is not a JSON object
+  with a ``type`` (or misses a required field) is a bad frame.
+
+Commands are ``{"command": "reset_dead_reckoning" | "calibrate_gyro" | "trigger_ping" |
+"get_config"}`` and ``{"command": "set_config", "parameters": {...}}``. Reference: Water Linked
+``docs/dvl/dvl-protocol.md``. Axes as in :mod:`drivers.dvl.waterlinked_serial`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from drivers.base import LineParser, Sample, StreamDriver, TcpOptions
+from drivers.samples import PositionSample, VelocitySample
+from drivers.transport import Transport
+
+__all__ = [
+    "WaterLinkedJsonDvl",
+    "WaterLinkedJsonOptions",
+    "WaterLinkedJsonParser",
+    "encode_command_json",
+    "encode_position_json",
+    "encode_velocity_json",
+]
+
+FORMAT = "json_v3.1"
+_DECODER = json.JSONDecoder()
+
+
+def _dump(obj: Mapping[str, Any]) -> bytes:
+    return json.dumps(obj, separators=(",", ":")).encode("utf-8") + b"\n"
+
+
+def encode_command_json(command: str, parameters: Mapping[str, Any] | None = None) -> bytes:
+    """A command line, e.g. ``{"command":"reset_dead_reckoning"}`` + LF."""
+    obj: dict[str, Any] = {"command": command}
+    if parameters is not None:
+        obj["parameters"] = dict(parameters)
+    return _dump(obj)
+
+
+def encode_velocity_json(
+    vx: float,
+    vy: float,
+    vz: float,
+    valid: bool = True,
+    altitude: float = 1.0,
+    fom: float = 0.002,
+    covariance: Sequence[Sequence[float]] | None = None,
+    time_ms: float = 100.0,
+    time_of_validity: int = 0,
+    time_of_transmission: int = 0,
+    status: int = 0,
+) -> bytes:
+    """Encode a ``type: velocity`` report as the DVL sends it.
+
+    Parameters
+    ----------
+    vx, vy, vz : float
+        Velocity in the DVL frame (x forward, y starboard, z down), m/s.
+    valid : bool
+        Bottom lock (``velocity_valid``).
+    altitude : float
+        Altitude above the bottom, m (-1 without lock).
+    fom : float
+        Figure of merit, m/s.
+    covariance : 3×3 nested sequence, optional
+        Velocity covariance, (m/s)²; zeros by default.
+    time_ms : float
+        Time since the previous report, ms.
+    time_of_validity, time_of_transmission : int
+        Unix time, µs.
+    status : int
+        0 means no errors.
+
+    Returns
+    -------
+    bytes
+        One compact JSON object and LF.
+    """
+    cov = [[0.0] * 3 for _ in range(3)] if covariance is None else [list(r) for r in covariance]
+    beams = [
+        {"id": i, "velocity": 0.0, "distance": altitude, "rssi": -30.0, "nsd": -90.0, "beam_valid": valid}
+        for i in range(4)
+    ]
+    return _dump(
+        {
+            "time": time_ms,
+            "vx": vx,
+            "vy": vy,
+            "vz": vz,
+            "fom": fom,
+            "covariance": cov,
+            "altitude": altitude,
+            "transducers": beams,
+            "velocity_valid": valid,
+            "status": status,
+            "format": FORMAT,
+            "type": "velocity",
+            "time_of_validity": time_of_validity,
+            "time_of_transmission": time_of_transmission,
+        }
+    )
+
+
+def encode_position_json(
+    x: float,
+    y: float,
+    z: float,
+    std: float = 0.1,
+    roll: float = 0.0,
+    pitch: float = 0.0,
+    yaw: float = 0.0,
+    ts: float = 0.0,
+    status: int = 0,
+) -> bytes:
+    """Encode a ``type: position_local`` report.
+
+    Parameters
+    ----------
+    x, y, z : float
+        Dead-reckoned position (z down), m.
+    std : float
+        Standard deviation, m.
+    roll, pitch, yaw : float
+        Attitude, rad (sent in degrees).
+    ts : float
+        Report time stamp, s.
+    status : int
+        0 ok.
+    """
+    return _dump(
+        {
+            "ts": ts,
+            "x": x,
+            "y": y,
+            "z": z,
+            "std": std,
+            "roll": math.degrees(roll),
+            "pitch": math.degrees(pitch),
+            "yaw": math.degrees(yaw),
+            "type": "position_local",
+            "status": status,
+            "format": FORMAT,
+        }
+    )
+
+
+def _num(obj: Mapping[str, Any], key: str, default: float | None = None) -> float:
+    v = obj.get(key, default)
+    if v is None or isinstance(v, bool) or not isinstance(v, int | float):
+        raise ValueError(f"{key}: not a number")
+    return float(v)
+
+
+def _status(obj: Mapping[str, Any]) -> int:
+    v = obj.get("status", 0)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ValueError("status: not an integer")
+    return v
+
+
+class WaterLinkedJsonParser(LineParser):
+    """Sans-IO parser of the Water Linked JSON stream.
+
+    A line with a garbage prefix is searched for a ``{`` from which a whole JSON object decodes
+    to the end of the line.
+
+    Attributes
+    ----------
+    responses : deque of dict
+        The last ``type: response`` objects, newest last.
+    """
+
+    def __init__(self, max_buffer: int = 65536, stats=None) -> None:
+        super().__init__(max_buffer, stats)
+        self.max_line = max_buffer
+        self.responses: deque[dict[str, Any]] = deque(maxlen=16)
+
+    def _parse_line(self, line: bytes, t: float) -> tuple[list[Sample], int] | None:
+        text = line.decode("utf-8", errors="replace")
+        start = text.find("{")
+        while start >= 0:
+            try:
+                obj, end = _DECODER.raw_decode(text, start)
+            except ValueError:
+                obj, end = None, -1
+            if isinstance(obj, dict) and not text[end:].strip():
+                samples = self._decode(obj, t)
+                if samples is not None:
+                    offset = len(text[:start].encode("utf-8", errors="replace"))
+                    return samples, min(offset, len(line))
+            start = text.find("{", start + 1)
+        return None
+
+    def _decode(self, obj: dict[str, Any], t: float) -> list[Sample] | None:
+        kind = obj.get("type")
+        if not isinstance(kind, str):
+            return None
+        try:
+            if kind == "velocity":
+                return [self._velocity(obj, t)]
+            if kind == "position_local":
+                return [self._position(obj, t)]
+        except ValueError:
+            return None
+        if kind == "response":
+            self.responses.append(obj)
+            if obj.get("success") is not True:
+                self.stats.device_errors += 1
+        return []
+
+    @staticmethod
+    def _velocity(obj: dict[str, Any], t: float) -> VelocitySample:
+        valid = obj.get("velocity_valid")
+        if not isinstance(valid, bool):
+            raise ValueError("velocity_valid: not a bool")
+        altitude = _num(obj, "altitude", math.nan)
+        return VelocitySample(
+            t=t,
+            vx=_num(obj, "vx"),
+            vy=_num(obj, "vy"),
+            vz=_num(obj, "vz"),
+            valid=valid,
+            altitude=altitude if altitude >= 0 else math.nan,
+            fom=_num(obj, "fom", math.nan),
+            status=_status(obj),
+        )
+
+    @staticmethod
+    def _position(obj: dict[str, Any], t: float) -> PositionSample:
+        status = _status(obj)
+        return PositionSample(
+            t=t,
+            x=_num(obj, "x"),
+            y=_num(obj, "y"),
+            z=_num(obj, "z"),
+            valid=status == 0,
+            std=_num(obj, "std", math.nan),
+            yaw=math.radians(_num(obj, "yaw", math.nan)),
+            roll=math.radians(_num(obj, "roll", math.nan)),
+            pitch=math.radians(_num(obj, "pitch", math.nan)),
+            status=status,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class WaterLinkedJsonOptions(TcpOptions):
+    """Options of :class:`WaterLinkedJsonDvl` (see :class:`~drivers.base.TcpOptions`).
+
+    Attributes
+    ----------
+    host : str
+        DVL address (factory default 192.168.194.95).
+    port : int
+        JSON port, 16171.
+    max_buffer : int
+        Parser buffer bound and longest accepted line, bytes.
+    """
+
+    host: str = "192.168.194.95"
+    port: int = 16171
+    max_buffer: int = 65536
+
+
+class WaterLinkedJsonDvl(StreamDriver):
+    """Water Linked DVL over its TCP JSON port; main samples :class:`VelocitySample`, also
+    :class:`PositionSample` (``latest(PositionSample)``)."""
+
+    kind = "dvl"
+    Options = WaterLinkedJsonOptions
+    sample_type = VelocitySample
+    options: WaterLinkedJsonOptions
+    parser: WaterLinkedJsonParser
+
+    def _make_parser(self) -> WaterLinkedJsonParser:
+        return WaterLinkedJsonParser(self.options.max_buffer, self.stats)
+
+    async def _open_transport(self) -> Transport:
+        return await self.options.open_transport()
+
+    def _after_feed(self) -> None:
+        while self.parser.responses:
+            self._deliver(self.parser.responses.popleft())
+
+    async def command(
+        self, command: str, parameters: Mapping[str, Any] | None = None, timeout: float = 1.0
+    ) -> dict[str, Any]:
+        """Send a JSON command and return the DVL's ``type: response`` object for it.
+
+        Raises
+        ------
+        DriverTimeoutError
+            No response within ``timeout`` (s).
+        TransportError
+            Not connected.
+        """
+        return await self._request(
+            encode_command_json(command, parameters), lambda r: r.get("response_to") == command, timeout
+        )
+
+    async def reset_dead_reckoning(self, timeout: float = 1.0) -> bool:
+        """Send ``reset_dead_reckoning``; True when the DVL reports success."""
+        return (await self.command("reset_dead_reckoning", timeout=timeout)).get("success") is True
