@@ -239,7 +239,9 @@ class TransferReassembler:
         else:
             session = self._sessions.get(key)
             if session is None:
-                raise FrameError(f"frame without start of transfer, DTID {cid.dtid} from {cid.source_node_id}")
+                raise FrameError(
+                    f"frame without start of transfer, DTID {cid.dtid} from {cid.source_node_id}"
+                )
             if tid != session.tid or (tail & _TOGGLE) != session.toggle:
                 del self._sessions[key]
                 raise FrameError(
@@ -284,7 +286,7 @@ class _BitWriter:
 
     def to_bytes(self) -> bytes:
         pad = -self._n % 8
-        return ((self._acc << pad)).to_bytes((self._n + pad) // 8, "big") if self._n else b""
+        return (self._acc << pad).to_bytes((self._n + pad) // 8, "big") if self._n else b""
 
 
 class _BitReader:
@@ -435,7 +437,9 @@ def encode_esc_status(
     msg: EscStatusMessage, source_node_id: int, transfer_id: int, priority: int = PRIORITY_MEDIUM
 ) -> list[Frame]:
     """``esc.Status`` → 3 frames."""
-    return encode_transfer(ESC_STATUS_DTID, encode_esc_status_payload(msg), source_node_id, transfer_id, priority)
+    return encode_transfer(
+        ESC_STATUS_DTID, encode_esc_status_payload(msg), source_node_id, transfer_id, priority
+    )
 
 
 # --------------------------------------------------------------------------- NodeStatus
@@ -487,7 +491,9 @@ def encode_node_status(
     msg: NodeStatus, source_node_id: int, transfer_id: int, priority: int = PRIORITY_LOW
 ) -> list[Frame]:
     """``NodeStatus`` → 1 frame."""
-    return encode_transfer(NODE_STATUS_DTID, encode_node_status_payload(msg), source_node_id, transfer_id, priority)
+    return encode_transfer(
+        NODE_STATUS_DTID, encode_node_status_payload(msg), source_node_id, transfer_id, priority
+    )
 
 
 def frames_to_hex(frames: Iterable[Frame]) -> list[str]:
