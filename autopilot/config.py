@@ -1,0 +1,151 @@
+"""The one YAML reader: ``config/cyclops.yaml`` → typed, frozen objects, checked before use.
+
+Only this module (and :mod:`autopilot.schema`) knows the file layout. Errors name the key and
+the file (:class:`autopilot.errors.ConfigError`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.control.allocation import Allocator, cyclops_B
+from autopilot.control.gains import GainSet
+from autopilot.control.reference import SetpointFilter
+from autopilot.control.sampled import validate_sampled
+from autopilot.errors import ConfigError
+from autopilot.model.params import VehicleParams
+from autopilot.schema import build
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Physical size, for documentation and the yaw-inertia argument (Table 2)."""
+
+    mass: float = 219.8  # kg, in air
+    length: float = 1.477  # m
+    width: float = 0.868  # m
+    height: float = 0.920  # m
+
+    def __post_init__(self):
+        for k in ("mass", "length", "width", "height"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"{k} must be > 0")
+
+
+@dataclass(frozen=True)
+class AllocationConfig:
+    """Eqs (31)-(33). ``d_c`` m, ``theta_c_deg`` degrees, ``weights`` the diagonal of W,
+    ``thrust_limit`` N per thruster."""
+
+    d_c: float = 0.580
+    theta_c_deg: float = 115.5
+    weights: tuple = (1.0,) * 8
+    thrust_limit: float = 50.0
+
+    def __post_init__(self):
+        if len(self.weights) != 8 or not all(w > 0 for w in self.weights):
+            raise ValueError("weights must be 8 positive numbers (diagonal of W)")
+        if not (0 < self.thrust_limit <= 1000):
+            raise ValueError(f"thrust_limit must be in (0, 1000] N, got {self.thrust_limit}")
+        if not self.d_c > 0:
+            raise ValueError("d_c must be > 0 m")
+
+    def allocator(self) -> Allocator:
+        B = cyclops_B(self.d_c, math.radians(self.theta_c_deg))
+        return Allocator(B, np.diag(self.weights), self.thrust_limit)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """``period`` s; ``delay_samples`` the measurement delay the sampled-loop check assumes;
+    ``rho_max`` the required spectral-radius margin; ``bumpless_tau`` s."""
+
+    period: float = 0.1
+    delay_samples: int = 1
+    rho_max: float = 0.98
+    bumpless_tau: float = 1.0
+    gains: GainSet = field(default_factory=GainSet)
+
+    def __post_init__(self):
+        if not (0.001 <= self.period <= 1.0):
+            raise ValueError(f"period must be in [0.001, 1] s, got {self.period}")
+        if not (0 <= self.delay_samples <= 10):
+            raise ValueError(f"delay_samples must be in [0, 10], got {self.delay_samples}")
+        if not (0 < self.rho_max <= 1.0):
+            raise ValueError(f"rho_max must be in (0, 1], got {self.rho_max}")
+        if not (0 <= self.bumpless_tau <= 30):
+            raise ValueError(f"bumpless_tau must be in [0, 30] s, got {self.bumpless_tau}")
+
+    def validate_gains(self, gains: GainSet | None = None) -> dict:
+        """Sampled-loop check of ``gains`` (default: the configured ones); raises GainError."""
+        return validate_sampled(gains or self.gains, self.period, self.delay_samples, self.rho_max)
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """Setpoint smoothing: ``omega`` rad/s per axis, ``max_rate`` m/s, m/s, m/s, rad/s."""
+
+    omega: tuple = (0.5, 0.5, 0.5, 0.5)
+    max_rate: tuple = (0.3, 0.3, 0.2, 0.3)
+
+    def filter(self) -> SetpointFilter:
+        return SetpointFilter(self.omega, self.max_rate)
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """The control-core part of a vehicle file."""
+
+    name: str = "cyclops"
+    geometry: Geometry = field(default_factory=Geometry)
+    model: VehicleParams | None = None
+    allocation: AllocationConfig = field(default_factory=AllocationConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+
+    def __post_init__(self):
+        if self.model is None:
+            raise ValueError("model: required (the hydrodynamic parameters of Table 2)")
+
+
+def read_yaml(path: str | Path):
+    """Parse a YAML file into plain data; errors become ConfigError naming the file."""
+    import yaml  # only the config reader needs YAML; the pure core never imports it
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read: {exc.strerror}", file=str(path)) from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"not valid YAML: {exc}", file=str(path)) from exc
+    if not isinstance(data, dict):
+        raise ConfigError("top level must be a mapping", file=str(path))
+    return data
+
+
+def load_vehicle(path: str | Path, *, check_sampled: bool = True, data: dict | None = None) -> VehicleConfig:
+    """Load and validate the vehicle part of a config file.
+
+    ``data`` may be given to validate a dict already read (the daemon's config embeds this part).
+    The sampled-loop gain check runs unless ``check_sampled`` is False.
+    """
+    if data is None:
+        data = read_yaml(path)
+    cfg = build(VehicleConfig, data, file=str(path))
+    try:
+        cfg.allocation.allocator()
+    except ValueError as exc:
+        raise ConfigError(str(exc), key="allocation", file=str(path)) from exc
+    if check_sampled:
+        try:
+            cfg.control.validate_gains()
+        except ConfigError as exc:
+            raise type(exc)(exc.reason, key=f"control.gains.{exc.key}", file=str(path)) from exc
+    return cfg

@@ -1,0 +1,148 @@
+"""Equations (1)-(12) of the paper: rigid-body-plus-hydrodynamics model of a hovering AUV.
+
+Matrix forms (``M``, ``C``, ``D``, ``J`` …) are written as printed, for reading and testing.
+``body_acceleration`` and ``inverse_dynamics`` are the same equations evaluated element-wise,
+which is what the controllers and the plant use in their inner loops; the tests check that both
+forms agree.
+
+Arrays: ν, η and forces have the 4 degrees of freedom on axis 0; any trailing axes are a batch
+(e.g. shape (4, N) for N vehicles) in the element-wise functions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from autopilot.model.params import VehicleParams
+
+
+def wrap_angle(a):
+    """Wrap an angle (rad) to [−π, π)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def M(p: VehicleParams) -> np.ndarray:
+    """Inertia matrix incl. added mass, eq (2) (kg, kg·m²)."""
+    return np.diag(p.masses)
+
+
+def C(p: VehicleParams, nu) -> np.ndarray:
+    """Coriolis-centripetal matrix C(ν), eq (2); skew-symmetric."""
+    u, v = float(nu[0]), float(nu[1])
+    out = np.zeros((4, 4))
+    out[0, 3] = -p.m_v * v
+    out[1, 3] = p.m_u * u
+    out[3, 0] = p.m_v * v
+    out[3, 1] = -p.m_u * u
+    return out
+
+
+def D(p: VehicleParams, nu) -> np.ndarray:
+    """Damping matrix D(ν) = diag(k + k_|·| |ν|), eq (3)."""
+    return np.diag(p.linear_drag + p.quadratic_drag * np.abs(np.asarray(nu, dtype=float)))
+
+
+def g(p: VehicleParams, eta=None) -> np.ndarray:
+    """Restoring force vector g(η) = [0, 0, −W, 0]ᵀ, eq (1).
+
+    The paper's W is a force along its heave axis. We use a z-down (NED) frame and call the net
+    buoyancy ``p.buoyancy`` (positive floats the vehicle up, towards −z). Then m_w·ẇ = F_w − g₃
+    must be pushed towards −z by positive buoyancy, so −W = +buoyancy, i.e. W = −buoyancy.
+    """
+    return np.array([0.0, 0.0, p.buoyancy, 0.0])
+
+
+def J(psi) -> np.ndarray:
+    """Kinematic transformation J(ψ), eq (5): η̇ = J ν."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+def S(r) -> np.ndarray:
+    """Skew-symmetric S of eq (6), embedded in 4×4 (the z and ψ rows/columns are zero)."""
+    out = np.zeros((4, 4))
+    out[0, 1] = -r
+    out[1, 0] = r
+    return out
+
+
+def J_dot(psi, r) -> np.ndarray:
+    """Time derivative of J: J̇ = J·S, property (4) after eq (6)."""
+    return J(psi) @ S(r)
+
+
+def M_eta(p: VehicleParams, psi) -> np.ndarray:
+    """M_η = M J⁻¹, eq (9)."""
+    return M(p) @ J(psi).T
+
+
+def C_eta(p: VehicleParams, nu, psi) -> np.ndarray:
+    """C_η = (C(ν) − M J⁻¹ J̇) J⁻¹, eq (10), with the J̇ term."""
+    Ji = J(psi).T
+    return (C(p, nu) - M(p) @ Ji @ J_dot(psi, nu[3])) @ Ji
+
+
+def D_eta(p: VehicleParams, nu, psi) -> np.ndarray:
+    """D_η = D(ν) J⁻¹, eq (11)."""
+    return D(p, nu) @ J(psi).T
+
+
+# ---------------------------------------------------------------- element-wise (batched) forms
+
+def coriolis_times_nu(masses, nu):
+    """C(ν)ν of eq (2), element-wise: [−m_v v r, m_u u r, 0, (m_v − m_u) u v]."""
+    u, v, r = nu[0], nu[1], nu[3]
+    m_u, m_v = masses[0], masses[1]
+    return np.stack([-m_v * v * r, m_u * u * r, np.zeros_like(u), (m_v - m_u) * u * v])
+
+
+def damping_times_nu(lin, quad, nu):
+    """D(ν)ν of eq (3), element-wise."""
+    return (lin + quad * np.abs(nu)) * nu
+
+
+def _col(a, like):
+    """Reshape a per-axis vector (4,) so it broadcasts against ``like`` of shape (4, ...)."""
+    a = np.asarray(a)
+    return a.reshape(a.shape + (1,) * (np.ndim(like) - a.ndim)) if a.ndim == 1 else a
+
+
+def body_acceleration(p: VehicleParams, nu, F):
+    """ν̇ = M⁻¹ (F − C(ν)ν − D(ν)ν − g), eq (1), element-wise over a batch (axis 0 = DOF)."""
+    nu = np.asarray(nu, dtype=float)
+    masses = _col(p.masses, nu)
+    tau = (np.asarray(F, dtype=float) - coriolis_times_nu(masses, nu)
+           - damping_times_nu(_col(p.linear_drag, nu), _col(p.quadratic_drag, nu), nu)
+           - _col(g(p), nu))
+    return tau / masses
+
+
+def inverse_dynamics(p: VehicleParams, nu, psi, eta_ddot):
+    """F = M_η η̈ + C_η η̇ + D_η η̇ (eq 8 without g), element-wise.
+
+    Uses J⁻¹ J̇ = S (property 4): M_η η̈ + C_η η̇ = M Jᵀ η̈ + C(ν)ν − M S ν, and D_η η̇ = D(ν)ν.
+    """
+    nu = np.asarray(nu, dtype=float)
+    c, s = np.cos(psi), np.sin(psi)
+    a = np.asarray(eta_ddot, dtype=float)
+    # Jᵀ a: rotate the navigation-frame acceleration into the body frame
+    a_body = np.stack([c * a[0] + s * a[1], -s * a[0] + c * a[1], a[2], a[3]])
+    r = nu[3]
+    S_nu = np.stack([-r * nu[1], r * nu[0], np.zeros_like(r), np.zeros_like(r)])
+    masses = _col(p.masses, nu)
+    return (masses * (a_body - S_nu) + coriolis_times_nu(masses, nu)
+            + damping_times_nu(_col(p.linear_drag, nu), _col(p.quadratic_drag, nu), nu))
+
+
+def eta_dot(nu, psi):
+    """η̇ = J(ψ) ν, eq (4), element-wise."""
+    nu = np.asarray(nu, dtype=float)
+    c, s = np.cos(psi), np.sin(psi)
+    return np.stack([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2], nu[3]])
+
+
+def body_from_nav(vec, psi):
+    """Jᵀ(ψ) vec: a navigation-frame 4-vector expressed in the body frame."""
+    vec = np.asarray(vec, dtype=float)
+    c, s = np.cos(psi), np.sin(psi)
+    return np.stack([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], vec[2], vec[3]])
