@@ -1,0 +1,246 @@
+"""KVH DSP-1750/1760 fibre-optic gyro, 36-byte binary output.
+
+Frame (multi-byte fields big-endian, as the KVH ICD and the ESA-PRL driver read them)::
+
+    0  FE 81 FF 55        header (the BIT message starts FE 81 00 AA and is skipped)
+    4  3 × f32 BE         gyro x, y, z: delta angle (default) or rate, rad or deg (=ROTUNITS)
+    16 3 × f32 BE         accel x, y, z, g (zero on the FOG-only DSP-1760)
+    28 u8                 status: bit 0/1/2 gyro X/Y/Z valid, bits 4-6 accel valid
+    29 u8                 sequence 0..127, wraps
+    30 i16 BE             temperature, °C (°C × 100 with =TEMPUNITS,C_100)
+    32 u32 BE             CRC-32 (poly 0x04C11DB7, init 0xFFFFFFFF, no reflection, xorout 0)
+                          over bytes 0..31
+
+Rate or delta-angle output is not visible in the frame (the status byte only carries validity
+bits): it is a configuration of the unit (``=ROTFMT,RATE|DELTA``), so it is an option here, and
+the driver can send the configuration itself (``configure=True``). In delta mode
+``yaw_rate = delta_angle × rate_hz`` with the configured data rate (``=DR``). Sequence jumps
+are counted in ``stats.seq_gaps`` (one per jump).
+
+The gyro axis about which the vehicle yaws is ``axis`` and ``sign`` maps it to the body z (down)
+axis: with the unit's +z pointing up, use ``sign=-1``.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+from drivers.base import BufferedParser, Sample, SerialOptions, StreamDriver
+from drivers.errors import DriverConfigError
+from drivers.samples import GyroSample
+from drivers.transport import Transport
+
+__all__ = ["HEADER", "KvhDsp1760", "KvhOptions", "KvhParser", "crc32_kvh", "encode_kvh"]
+
+HEADER = b"\xfe\x81\xff\x55"
+FRAME_LEN = 36
+_FMT = struct.Struct(">4s3f3fBBhI")
+
+
+def _crc32_table() -> list[int]:
+    table = []
+    for byte in range(256):
+        c = byte << 24
+        for _ in range(8):
+            c = ((c << 1) ^ 0x04C11DB7) & 0xFFFFFFFF if c & 0x80000000 else (c << 1) & 0xFFFFFFFF
+        table.append(c)
+    return table
+
+
+_CRC32 = _crc32_table()
+
+
+def crc32_kvh(data: bytes) -> int:
+    """CRC-32/MPEG-2 (poly 0x04C11DB7, init 0xFFFFFFFF, no reflection, xorout 0;
+    check("123456789") = 0x0376E6E7)."""
+    c = 0xFFFFFFFF
+    for b in data:
+        c = ((c << 8) & 0xFFFFFFFF) ^ _CRC32[((c >> 24) ^ b) & 0xFF]
+    return c
+
+
+def encode_kvh(
+    gyro: Sequence[float],
+    seq: int,
+    accel: Sequence[float] = (0.0, 0.0, 0.0),
+    status: int = 0x77,
+    temperature: float = 35.0,
+    temp_c100: bool = False,
+) -> bytes:
+    """Encode one 36-byte frame.
+
+    Parameters
+    ----------
+    gyro : 3 floats
+        Gyro x, y, z in the unit's configured format and units (delta angle or rate; rad or
+        deg).
+    seq : int
+        Sequence counter (taken mod 128).
+    accel : 3 floats
+        Accelerations, g.
+    status : int
+        Status byte (0x77: all gyro and accel axes valid).
+    temperature : float
+        °C.
+    temp_c100 : bool
+        Send the temperature as °C × 100.
+    """
+    temp = round(temperature * 100 if temp_c100 else temperature)
+    body = _FMT.pack(HEADER, *gyro, *accel, status & 0xFF, seq % 128, temp, 0)[:32]
+    return body + struct.pack(">I", crc32_kvh(body))
+
+
+class KvhParser(BufferedParser):
+    """Sans-IO parser of the DSP-1750/1760 binary frames.
+
+    Parameters
+    ----------
+    rotfmt : {"delta", "rate"}
+        Gyro output format configured on the unit.
+    rotunits : {"rad", "deg"}
+        Gyro units configured on the unit.
+    rate_hz : float
+        Data rate configured on the unit (=DR), Hz; converts delta angles to rates.
+    axis : {"x", "y", "z"}
+        Gyro axis aligned with the vehicle's yaw axis.
+    sign : float
+        +1 or -1, maps that axis to the body z (down) axis.
+    temp_c100 : bool
+        Temperature field is °C × 100.
+    max_buffer : int
+        Buffer bound, bytes.
+    stats : ParserStats, optional
+        Counters to update.
+    """
+
+    def __init__(
+        self,
+        rotfmt: Literal["delta", "rate"] = "delta",
+        rotunits: Literal["rad", "deg"] = "rad",
+        rate_hz: float = 1000.0,
+        axis: Literal["x", "y", "z"] = "z",
+        sign: float = 1.0,
+        temp_c100: bool = False,
+        max_buffer: int = 4096,
+        stats=None,
+    ) -> None:
+        super().__init__(max_buffer, stats)
+        if rotfmt not in ("delta", "rate") or rotunits not in ("rad", "deg") or axis not in "xyz":
+            raise DriverConfigError("bad rotfmt/rotunits/axis")
+        if not rate_hz > 0 or sign not in (1.0, -1.0):
+            raise DriverConfigError("rate_hz must be > 0 Hz and sign ±1")
+        self.delta = rotfmt == "delta"
+        self.scale = sign * (math.pi / 180.0 if rotunits == "deg" else 1.0)
+        self.rate_hz = rate_hz
+        self.axis = "xyz".index(axis)
+        self.temp_scale = 0.01 if temp_c100 else 1.0
+        self._last_seq: int | None = None
+
+    def _parse(self, t: float) -> list[Sample]:
+        out: list[Sample] = []
+        buf = self._buf
+        while True:
+            i = buf.find(HEADER)
+            if i < 0:
+                keep = 3  # a header may straddle two reads
+                if len(buf) > keep:
+                    self._discard(len(buf) - keep)
+                return out
+            if i:
+                self._discard(i)
+            if len(buf) < FRAME_LEN:
+                return out
+            frame = bytes(buf[:FRAME_LEN])
+            (_, *values, crc) = _FMT.unpack(frame)
+            if crc32_kvh(frame[:32]) != crc:
+                self.stats.frames_bad += 1
+                self._discard(1)
+                continue
+            del buf[:FRAME_LEN]
+            self.stats.frames_ok += 1
+            out.append(self._sample(values, t))
+
+    def _sample(self, values: list, t: float) -> GyroSample:
+        gyro = values[0:3]
+        status, seq, temp = values[6], values[7], values[8]
+        if self._last_seq is not None and seq != (self._last_seq + 1) % 128:
+            self.stats.seq_gaps += 1
+        self._last_seq = seq
+        v = gyro[self.axis] * self.scale
+        valid = bool(status >> self.axis & 1) and math.isfinite(v)
+        if self.delta:
+            return GyroSample(
+                t=t,
+                yaw_rate=v * self.rate_hz,
+                delta_angle=v,
+                valid=valid,
+                seq=seq,
+                temperature=temp * self.temp_scale,
+            )
+        return GyroSample(t=t, yaw_rate=v, valid=valid, seq=seq, temperature=temp * self.temp_scale)
+
+
+@dataclass(frozen=True, slots=True)
+class KvhOptions(SerialOptions):
+    """Options of :class:`KvhDsp1760` (and :class:`~drivers.base.SerialOptions`).
+
+    Attributes
+    ----------
+    baudrate : int
+        Line speed, bit/s (921600 for the 1750/1760).
+    rotfmt, rotunits, rate_hz, axis, sign, temp_c100
+        See :class:`KvhParser`.
+    configure : bool
+        Send ``=CONFIG,1``, ``=ROTFMT``, ``=ROTUNITS``, ``=DR``, ``=CONFIG,0`` after each open so
+        the unit matches these options (command syntax from the ICD notes, not bench-tested).
+    """
+
+    baudrate: int = 921600
+    rotfmt: Literal["delta", "rate"] = "delta"
+    rotunits: Literal["rad", "deg"] = "rad"
+    rate_hz: float = 1000.0
+    axis: Literal["x", "y", "z"] = "z"
+    sign: float = 1.0
+    temp_c100: bool = False
+    configure: bool = False
+
+    def __post_init__(self) -> None:
+        SerialOptions.__post_init__(self)
+        if not 1.0 <= self.rate_hz <= 1000.0:
+            raise DriverConfigError(f"rate_hz must be in 1..1000 Hz, got {self.rate_hz!r}")
+        if self.sign not in (1.0, -1.0):
+            raise DriverConfigError(f"sign must be +1 or -1, got {self.sign!r}")
+
+
+class KvhDsp1760(StreamDriver):
+    """KVH DSP-1750/1760 on a serial port; samples :class:`GyroSample`."""
+
+    kind = "gyro"
+    Options = KvhOptions
+    sample_type = GyroSample
+    options: KvhOptions
+
+    def _make_parser(self) -> KvhParser:
+        o = self.options
+        return KvhParser(
+            o.rotfmt, o.rotunits, o.rate_hz, o.axis, o.sign, o.temp_c100, o.max_buffer, self.stats
+        )
+
+    async def _open_transport(self) -> Transport:
+        return await self.options.open_transport()
+
+    def config_commands(self) -> bytes:
+        """The ASCII configuration block sent when ``configure`` is set."""
+        o = self.options
+        lines = ["=CONFIG,1", f"=ROTFMT,{o.rotfmt.upper()}", f"=ROTUNITS,{o.rotunits.upper()}"]
+        lines += [f"=DR,{round(o.rate_hz)}", "=CONFIG,0"]
+        return "".join(line + "\r\n" for line in lines).encode("ascii")
+
+    async def _session(self, transport: Transport) -> None:
+        if self.options.configure:
+            await transport.write(self.config_commands())
+        await super()._session(transport)
