@@ -336,6 +336,8 @@ class DriverStats(ParserStats):
         Bytes received.
     samples : int
         Samples produced.
+    timeouts : int
+        Requests the device did not answer in time (polled devices only).
     last_error : str
         ``repr`` of the last transport error ("" if none).
     """
@@ -344,6 +346,7 @@ class DriverStats(ParserStats):
     opens: int = 0
     bytes_read: int = 0
     samples: int = 0
+    timeouts: int = 0
     last_error: str = ""
 
 

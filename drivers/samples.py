@@ -65,3 +65,4 @@ class PressureSample:
     pressure: float
     temperature: float = float("nan")
     valid: bool = True
+    status: int = 0  # product status byte (0 = ok); see the driver

@@ -1,0 +1,450 @@
+"""Keller Series 30 (33X/35X/36X) pressure transmitters, Keller bus protocol over RS-485.
+
+Request/response, host first (default 9600 8N1, addresses 1-250, 250 = transparent: any
+device answers). Every frame ends with a CRC-16/MODBUS (poly 0xA001 reflected, init 0xFFFF)
+sent **high byte first**. Reference: ``KELLERAGfuerDruckmesstechnik/keller_protocol_python``.
+
+* F48 "initialise and release", to be sent first: ``[addr, 48, CRC]`` → 10 bytes
+  ``[addr, 48, class, group, year, week, buffer, state, CRC]``.
+* F73 "read channel as float": ``[addr, 73, ch, CRC]`` → 9 bytes
+  ``[addr, 73, f32 BE value, status, CRC]``; channels 0 CH0, 1 P1 (bar), 2 P2, 3 T, 4 TOB1
+  (°C), 5 TOB2, 10 ConTc, 11 ConRaw.
+* an exception reply has bit 7 set in the function byte: ``[addr, fn | 0x80, code, CRC]``.
+  Code 32 is taken to mean "not initialised, send F48" (from Keller's bus-protocol manual as we
+  recall it; not in our notes, so the driver re-initialises after *any* exception).
+
+RS-485 adapters that echo the host's own bytes are handled: the parser drops an exact echo of
+the pending request (echoes are not counted as frames).
+
+:class:`KellerDevice` is a device-side responder (for the SITL and the tests).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import struct
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+from drivers.base import BufferedParser, Sample, SensorDriver, SerialOptions
+from drivers.errors import DriverConfigError, DriverTimeoutError, TransportError
+from drivers.samples import PressureSample
+from drivers.transport import Transport
+
+__all__ = [
+    "CH_P1",
+    "CH_TOB1",
+    "KellerDevice",
+    "KellerOptions",
+    "KellerParser",
+    "KellerSeries30",
+    "crc16_keller",
+    "f48_request",
+    "f73_request",
+]
+
+F48 = 48
+F73 = 73
+CH_P1 = 1
+CH_TOB1 = 4
+EXC_NOT_IMPLEMENTED = 1
+EXC_BAD_PARAMETER = 2
+EXC_NOT_INITIALISED = 32
+TRANSPARENT = 250
+BAR = 1e5  # Pa
+
+
+def crc16_keller(data: bytes) -> bytes:
+    """CRC-16/MODBUS of ``data`` as the Keller bus sends it: 2 bytes, high byte first."""
+    crc = 0xFFFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
+    return bytes((crc >> 8, crc & 0xFF))
+
+
+def _frame(*parts: bytes | int) -> bytes:
+    body = b"".join(bytes([p]) if isinstance(p, int) else p for p in parts)
+    return body + crc16_keller(body)
+
+
+def _crc_ok(frame: bytes) -> bool:
+    return crc16_keller(frame[:-2]) == frame[-2:]
+
+
+def f48_request(address: int) -> bytes:
+    """F48 initialise request, e.g. ``f48_request(250)`` = ``fa 30 04 43``."""
+    return _frame(address, F48)
+
+
+def f73_request(address: int, channel: int) -> bytes:
+    """F73 read-channel request, e.g. ``f73_request(1, 1)`` = ``01 49 01 50 d6``."""
+    return _frame(address, F73, channel)
+
+
+@dataclass(frozen=True, slots=True)
+class KellerEvent:
+    """A decoded reply: ``kind`` is ``"f48"``, ``"f73"`` or ``"exception"``.
+
+    ``value`` is the channel value (bar or °C) for F73, the firmware tuple for F48 and the
+    exception code for an exception; ``channel`` is the requested channel (F73), else -1.
+    """
+
+    kind: str
+    value: Any
+    channel: int = -1
+    status: int = 0
+    function: int = 0
+
+
+class KellerParser(BufferedParser):
+    """Sans-IO parser of Keller bus replies.
+
+    F73 replies do not name their channel, so the host tells the parser what it asked with
+    :meth:`expect`; an unsolicited F73 reply is taken as ``pressure_channel``. A reply on
+    ``pressure_channel`` yields a :class:`PressureSample` (bar → Pa, plus
+    ``pressure_offset``) carrying the last ``temperature_channel`` value (°C). Every reply also
+    goes to :attr:`events` as a :class:`KellerEvent`.
+
+    Parameters
+    ----------
+    address : int
+        Device address (1..250). Replies from other addresses are skipped; with 250 any
+        address is accepted.
+    pressure_channel, temperature_channel : int
+        F73 channels of the pressure (bar) and temperature (°C).
+    pressure_offset : float
+        Added to the pressure, Pa (e.g. 101325 for a vented gauge sensor).
+    max_buffer : int
+        Buffer bound, bytes.
+    stats : ParserStats, optional
+        Counters to update.
+    """
+
+    def __init__(
+        self,
+        address: int = 1,
+        pressure_channel: int = CH_P1,
+        temperature_channel: int = CH_TOB1,
+        pressure_offset: float = 0.0,
+        max_buffer: int = 4096,
+        stats=None,
+    ) -> None:
+        super().__init__(max_buffer, stats)
+        if not 1 <= address <= TRANSPARENT:
+            raise DriverConfigError(f"Keller address must be 1..250, got {address}")
+        self.address = address
+        self.pressure_channel = pressure_channel
+        self.temperature_channel = temperature_channel
+        self.pressure_offset = pressure_offset
+        self.temperature = math.nan
+        self.firmware: tuple[int, int, int, int] | None = None
+        self.events: deque[KellerEvent] = deque(maxlen=32)
+        self._pending: deque[bytes] = deque(maxlen=8)
+
+    def expect(self, request: bytes) -> None:
+        """Record a request just sent, so its echo is dropped and its reply decoded."""
+        self._pending.append(bytes(request))
+
+    def clear_pending(self) -> None:
+        """Forget outstanding requests (after a reply time-out)."""
+        self._pending.clear()
+
+    def reset(self) -> None:
+        super().reset()
+        self.clear_pending()
+
+    def _addr_ok(self, a: int) -> bool:
+        return self.address == TRANSPARENT or a == self.address
+
+    def _parse(self, t: float) -> list[Sample]:
+        out: list[Sample] = []
+        buf = self._buf
+        while len(buf) >= 4:
+            if self._pending and buf.startswith(self._pending[0]):
+                del buf[: len(self._pending[0])]  # our own echo
+                continue
+            fn = buf[1]
+            length = {F48: 10, F73: 9}.get(fn, 5 if fn & 0x80 else 0)
+            if not length or not self._addr_ok(buf[0]):
+                self._discard(1)
+                continue
+            if len(buf) < length:
+                return out  # wait for the rest (of a reply, or of our echo)
+            frame = bytes(buf[:length])
+            if not _crc_ok(frame):
+                self.stats.frames_bad += 1
+                self._discard(1)
+                continue
+            del buf[:length]
+            self.stats.frames_ok += 1
+            sample = self._reply(frame, t)
+            if sample is not None:
+                out.append(sample)
+        return out
+
+    def _pop_pending(self, fn: int) -> bytes | None:
+        while self._pending:
+            req = self._pending.popleft()
+            if req[1] == fn:
+                return req
+        return None
+
+    def _reply(self, frame: bytes, t: float) -> PressureSample | None:
+        fn = frame[1]
+        if fn & 0x80:
+            self.stats.device_errors += 1
+            self._pop_pending(fn & 0x7F)
+            self.events.append(KellerEvent("exception", frame[2], function=fn & 0x7F))
+            return None
+        if fn == F48:
+            self._pop_pending(F48)
+            self.firmware = (frame[2], frame[3], frame[4], frame[5])
+            self.events.append(KellerEvent("f48", self.firmware, status=frame[7], function=F48))
+            return None
+        req = self._pop_pending(F73)
+        channel = req[2] if req is not None else self.pressure_channel
+        (value,) = struct.unpack(">f", frame[2:6])
+        status = frame[6]
+        self.events.append(KellerEvent("f73", value, channel, status, F73))
+        if channel == self.temperature_channel:
+            self.temperature = value
+        if channel != self.pressure_channel:
+            return None
+        return PressureSample(
+            t=t,
+            pressure=value * BAR + self.pressure_offset,
+            temperature=self.temperature,
+            valid=math.isfinite(value),
+            status=status,
+        )
+
+
+class KellerDevice:
+    """Device side of the Keller bus, for emulation: answers F48 and F73 request frames.
+
+    Parameters
+    ----------
+    address : int
+        The device's address (it also answers 250).
+    pressure : float
+        Absolute pressure reported on P1 (and CH0), Pa; settable attribute.
+    temperature : float
+        Temperature reported on T, TOB1 and TOB2, °C; settable attribute.
+    require_init : bool
+        Answer F73 with exception 32 until an F48 has been received.
+    firmware : (int, int, int, int)
+        Class, group, year, week returned by F48.
+
+    Examples
+    --------
+    >>> dev = KellerDevice(address=1, pressure=101325.0)
+    >>> dev.feed(f48_request(1))[:2] == bytes([1, 48])
+    True
+    """
+
+    def __init__(
+        self,
+        address: int = 1,
+        pressure: float = 101325.0,
+        temperature: float = 20.0,
+        require_init: bool = True,
+        firmware: tuple[int, int, int, int] = (5, 20, 24, 10),
+    ) -> None:
+        self.address = address
+        self.pressure = pressure
+        self.temperature = temperature
+        self.require_init = require_init
+        self.firmware = firmware
+        self.status = 0
+        self.initialised = False
+        self._buf = bytearray()
+
+    def reply(self, request: bytes) -> bytes | None:
+        """The reply to one complete, CRC-valid request, or None when not addressed to us."""
+        addr, fn = request[0], request[1]
+        if addr not in (self.address, TRANSPARENT):
+            return None
+        me = self.address
+        if fn == F48 and len(request) == 4:
+            self.initialised = True
+            return _frame(me, F48, bytes(self.firmware), 0, 0)
+        if fn == F73 and len(request) == 5:
+            if self.require_init and not self.initialised:
+                return _frame(me, F73 | 0x80, EXC_NOT_INITIALISED)
+            value = self._channel(request[2])
+            if value is None:
+                return _frame(me, F73 | 0x80, EXC_BAD_PARAMETER)
+            return _frame(me, F73, struct.pack(">f", value), self.status)
+        return _frame(me, (fn | 0x80) & 0xFF, EXC_NOT_IMPLEMENTED)
+
+    def _channel(self, ch: int) -> float | None:
+        if ch in (0, CH_P1):
+            return self.pressure / BAR
+        if ch in (3, CH_TOB1, 5):
+            return self.temperature
+        if ch == 2:
+            return 0.0
+        return None
+
+    def feed(self, data: bytes) -> bytes:
+        """Take host bytes; return the concatenated replies to the complete requests in them."""
+        self._buf += data
+        out = bytearray()
+        while len(self._buf) >= 4:
+            for n in (4, 5, 6, 7, 8, 9):
+                if len(self._buf) >= n and _crc_ok(bytes(self._buf[:n])):
+                    req = bytes(self._buf[:n])
+                    del self._buf[:n]
+                    r = self.reply(req)
+                    if r:
+                        out += r
+                    break
+            else:
+                if len(self._buf) < 9:
+                    break
+                del self._buf[0]
+        return bytes(out)
+
+
+@dataclass(frozen=True, slots=True)
+class KellerOptions(SerialOptions):
+    """Options of :class:`KellerSeries30` (and :class:`~drivers.base.SerialOptions`).
+
+    Attributes
+    ----------
+    baudrate : int
+        Line speed, bit/s (9600 default).
+    address : int
+        Device address, 1..250.
+    rate_hz : float
+        Poll rate, Hz (one temperature and one pressure request per poll).
+    pressure_channel, temperature_channel : int
+        F73 channels (P1 = 1 in bar, TOB1 = 4 in °C); ``temperature_channel=-1`` skips it.
+    pressure_offset : float
+        Added to the pressure, Pa (101325 for a vented gauge sensor, 0 for absolute).
+    reply_timeout : float
+        Longest wait for a reply, s.
+    max_timeouts : int
+        Consecutive unanswered requests before the port is reopened.
+    silence_reopen : float
+        Unused by this polled driver (``max_timeouts`` covers a silent device); default 0.
+    """
+
+    baudrate: int = 9600
+    address: int = 1
+    rate_hz: float = 10.0
+    pressure_channel: int = CH_P1
+    temperature_channel: int = CH_TOB1
+    pressure_offset: float = 0.0
+    reply_timeout: float = 0.2
+    max_timeouts: int = 5
+    silence_reopen: float = 0.0
+
+    def __post_init__(self) -> None:
+        SerialOptions.__post_init__(self)
+        if not 1 <= self.address <= TRANSPARENT:
+            raise DriverConfigError(f"address must be 1..250, got {self.address!r}")
+        if not 0 < self.rate_hz <= 100:
+            raise DriverConfigError(f"rate_hz must be in (0, 100] Hz, got {self.rate_hz!r}")
+        if not self.reply_timeout > 0 or self.max_timeouts < 1:
+            raise DriverConfigError("need reply_timeout > 0 s and max_timeouts >= 1")
+
+
+class KellerSeries30(SensorDriver):
+    """Keller Series 30 transmitter polled over RS-485; samples :class:`PressureSample`.
+
+    Each poll sends F73 on the temperature channel then on the pressure channel (F48 first
+    after every open, time-out or exception). Unanswered requests are counted in
+    ``stats.timeouts``; ``max_timeouts`` in a row reopen the port.
+    """
+
+    kind = "pressure"
+    Options = KellerOptions
+    sample_type = PressureSample
+    options: KellerOptions
+
+    def __init__(self, name: str, options: Any = None, clock: Any = None) -> None:
+        super().__init__(name, options, clock)
+        o = self.options
+        self.parser = KellerParser(
+            o.address, o.pressure_channel, o.temperature_channel, o.pressure_offset, o.max_buffer, self.stats
+        )
+
+    async def _open_transport(self) -> Transport:
+        return await self.options.open_transport()
+
+    async def _session(self, transport: Transport) -> None:
+        self.parser.reset()
+        tasks = [asyncio.create_task(self._pump(transport)), asyncio.create_task(self._poll())]
+        try:
+            done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            for task in done:
+                task.result()
+        finally:
+            for task in tasks:
+                task.cancel()
+            for task in tasks:
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await task
+
+    async def _pump(self, transport: Transport) -> None:
+        while True:
+            data = await self._read(transport)
+            self._publish(self.parser.feed(data, self.clock()))
+            while self.parser.events:
+                self._deliver(self.parser.events.popleft())
+
+    async def transact(self, request: bytes, timeout: float | None = None) -> KellerEvent:
+        """Send one request frame and return its decoded reply.
+
+        Raises
+        ------
+        DriverTimeoutError
+            No reply within ``timeout`` (``reply_timeout`` by default), s.
+        TransportError
+            Not connected.
+        """
+        self.parser.expect(request)
+        try:
+            return await self._request(request, lambda ev: True, timeout or self.options.reply_timeout)
+        except DriverTimeoutError:
+            self.parser.clear_pending()
+            raise
+
+    async def _poll(self) -> None:
+        o = self.options
+        loop = asyncio.get_running_loop()
+        period = 1.0 / o.rate_hz
+        initialised = False
+        misses = 0
+        deadline = loop.time()
+        while True:
+            try:
+                if not initialised:
+                    ev = await self.transact(f48_request(o.address))
+                    initialised = ev.kind == "f48"
+                if initialised:
+                    channels = [o.temperature_channel] if o.temperature_channel >= 0 else []
+                    for ch in [*channels, o.pressure_channel]:
+                        ev = await self.transact(f73_request(o.address, ch))
+                        if ev.kind != "f73":
+                            initialised = False
+                            break
+                misses = 0
+            except DriverTimeoutError:
+                self.stats.timeouts += 1
+                initialised = False
+                misses += 1
+                if misses >= o.max_timeouts:
+                    raise TransportError(f"{self.name}: {misses} requests unanswered") from None
+            deadline += period
+            delay = deadline - loop.time()
+            if delay < 0:
+                deadline = loop.time()
+                delay = 0.0
+            await asyncio.sleep(delay)
