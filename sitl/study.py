@@ -1,0 +1,112 @@
+"""One vehicle, one scenario, one controller (or a mode schedule): the Section 5.1 study loop.
+
+Per 100 ms sample k: measure → reference → controller → allocation → hold the delivered force
+B·u plus disturbances on the plant for T with RK4 (``sitl.plant.advance``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.config import VehicleConfig
+from autopilot.control.common import ControlInput
+from autopilot.control.modes import ControllerBank, Mode
+from sitl.measure import MeasurementModel
+from sitl.plant import PlantCoeffs, advance
+from sitl.scenario import AXIS_NAMES, Scenario
+
+
+@dataclass
+class Trace:
+    """Time histories, one row per controller sample. Errors are truth: e = η_r − η."""
+
+    t: np.ndarray  # (K,) s
+    eta: np.ndarray  # (K, 4) truth
+    nu: np.ndarray  # (K, 4) truth
+    eta_r: np.ndarray  # (K, 4)
+    F: np.ndarray  # (K, 4) controller output (body, N / N·m)
+    F_delivered: np.ndarray  # (K, 4) B·u after desaturation
+    u: np.ndarray  # (K, 8) thrusts (N)
+    s: np.ndarray  # (K, 4) sliding variable
+    saturated: np.ndarray  # (K,) bool
+    mode: np.ndarray  # (K,) int (Mode)
+
+    @property
+    def error(self) -> np.ndarray:
+        e = self.eta_r - self.eta
+        e[:, 3] = (e[:, 3] + np.pi) % (2 * np.pi) - np.pi
+        return e
+
+    def window(self, t0: float, t1: float) -> np.ndarray:
+        return (self.t >= t0 - 1e-9) & (self.t <= t1 + 1e-9)
+
+    def rms(self, t0: float, t1: float) -> dict:
+        """{axis: {"rms_error", "rms_control", "mean_error"}} over [t0, t1]."""
+        w = self.window(t0, t1)
+        e, F = self.error[w], self.F[w]
+        return {a: {"rms_error": float(np.sqrt(np.mean(e[:, i] ** 2))),
+                    "rms_control": float(np.sqrt(np.mean(F[:, i] ** 2))),
+                    "mean_error": float(np.mean(e[:, i]))}
+                for i, a in enumerate(AXIS_NAMES)}
+
+    @property
+    def diverged(self) -> bool:
+        return not bool(np.all(np.isfinite(self.eta))) or float(np.max(np.abs(self.error[:, :3]))) > 100.0
+
+
+def simulate(vehicle: VehicleConfig, scn: Scenario, mode: str | None = None, seed: int | None = None) -> Trace:
+    """Run ``scn`` with one controller (``mode``) or, if None, the scenario's phase schedule."""
+    p = vehicle.model
+    gains = scn.gains or vehicle.control.gains
+    bank = ControllerBank(p, gains, vehicle.control.bumpless_tau)
+    alloc = vehicle.allocation.allocator()
+    truth = p.scaled_drag(scn.drag_factor)
+    if scn.buoyancy is not None:
+        from dataclasses import replace
+
+        truth = replace(truth, buoyancy=scn.buoyancy)
+    coeffs = PlantCoeffs.from_params(truth)
+    rng = np.random.default_rng(scn.seed if seed is None else seed)
+    measure = MeasurementModel(scn.sensors, rng)
+    ref = scn.reference.make()
+    dist = scn.disturbance
+    a_sin = tuple(dist.sinusoid.amplitude) if dist.enabled else (0.0,) * 4
+    omega = 2.0 * math.pi * dist.sinusoid.frequency
+    d_const = np.asarray(dist.constant if dist.enabled else (0.0,) * 4)
+    d_rand = np.asarray(dist.random if dist.enabled else (0.0,) * 4)
+    schedule = [(0.0, Mode.parse(mode))] if mode else [(ph.t, Mode.parse(ph.mode)) for ph in scn.phases]
+    if not schedule:
+        raise ValueError(f"scenario {scn.name}: give a controller or a phase schedule")
+    T, K, d = scn.period, scn.n_samples, scn.sensors.delay_samples
+    out = {k: np.zeros((K, n)) for k, n in
+           (("eta", 4), ("nu", 4), ("eta_r", 4), ("F", 4), ("Fd", 4), ("u", 8), ("s", 4))}
+    sat = np.zeros(K, bool)
+    modes = np.zeros(K, int)
+    x = (*ref(0.0)[0][:3], ref(0.0)[0][3], 0.0, 0.0, 0.0, 0.0)  # start on the reference, at rest
+    st = bank.initial()
+    F_lost = None
+    nxt = 0
+    for k in range(K):
+        t = k * T
+        eta = np.array(x[:4])
+        nu = np.array(x[4:])
+        eta_m, nu_m = measure(eta, nu)
+        t_ref = t - d * T if scn.sensors.reference_at_measurement_time else t
+        r, rd, rdd = ref(max(t_ref, 0.0))
+        inp = ControlInput(eta_m, nu_m, r, rd, rdd)
+        while nxt < len(schedule) and schedule[nxt][0] <= t + 1e-9:
+            st = bank.switch(st, schedule[nxt][1], inp)
+            nxt += 1
+        F, st = bank.step(st, inp, T, F_lost)
+        res = alloc.allocate(F)
+        F_lost = res.F_lost
+        hold = res.F + d_const + d_rand * rng.uniform(-1.0, 1.0, 4)
+        out["eta"][k], out["nu"][k], out["eta_r"][k] = eta, nu, ref(t)[0]
+        out["F"][k], out["Fd"][k], out["u"][k], out["s"][k] = F, res.F, res.u, st.s
+        sat[k], modes[k] = bool(res.saturated), int(st.mode)
+        x = advance(x, tuple(hold.tolist()), coeffs, t, T, scn.substeps, a_sin, omega, dist.sinusoid.phase)
+    return Trace(np.arange(K) * T, out["eta"], out["nu"], out["eta_r"], out["F"], out["Fd"], out["u"],
+                 out["s"], sat, modes)
