@@ -1,0 +1,120 @@
+"""python-can's slcan Bus on a pty slave ↔ sitl.slcan_bridge.SlcanDeviceBus on the master."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import pytest
+from thruster_roundtrip import THRUSTS_N, check_roundtrip, make_emulator
+
+from drivers.thrusters.dronecan import DroneCanThrusters
+from sitl.slcan_bridge import SlcanDeviceBus, open_pty
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def pty():
+    p = open_pty()
+    yield p
+    p.close()
+
+
+def slcan_options(path: str) -> dict:
+    return {"interface": "slcan", "channel": path, "bitrate": 1_000_000}
+
+
+def test_adapter_answers_the_host_setup_and_frames(pty):
+    dev = SlcanDeviceBus(pty.master_fd)
+    host = can.Bus(interface="slcan", channel=pty.slave_path, bitrate=500_000, sleep_after_open=0)
+    try:
+        host.send(can.Message(arbitration_id=0x1F040664, is_extended_id=True, data=b"\x01\x02\xc0"))
+        host.send(can.Message(arbitration_id=0x123, is_extended_id=False, data=b""))
+        m1 = dev.recv(timeout=1.0)
+        m2 = dev.recv(timeout=1.0)
+        assert (m1.arbitration_id, m1.is_extended_id, bytes(m1.data)) == (0x1F040664, True, b"\x01\x02\xc0")
+        assert (m2.arbitration_id, m2.is_extended_id, m2.dlc) == (0x123, False, 0)
+        assert dev.is_open and dev.bitrate == 500_000
+        dev.send(can.Message(arbitration_id=0x10040A14, is_extended_id=True, data=bytes(range(8))))
+        deadline = time.monotonic() + 2.0
+        got = None
+        while got is None and time.monotonic() < deadline:
+            got = host.recv(timeout=0.05)  # acks ("Z\r") come back as None first
+        assert got is not None and got.arbitration_id == 0x10040A14 and bytes(got.data) == bytes(range(8))
+    finally:
+        host.shutdown()
+        dev.shutdown()
+    assert not dev.is_open or dev.bitrate  # the host's 'C' on shutdown is accepted
+
+
+def test_frames_before_open_and_garbage_are_rejected(pty):
+    dev = SlcanDeviceBus(pty.master_fd)
+    os.write(pty.slave_fd, b"T1234567830102\r")  # not opened yet
+    os.write(pty.slave_fd, b"O\rTXYZ\rQ\r")
+    assert dev.recv(timeout=0.05) is None
+    assert dev.lines_rejected == 3
+    assert os.read(pty.slave_fd, 100) == b"\a\r\a\a"
+    dev.shutdown()
+
+
+def test_roundtrip_over_slcan_pty(pty):
+    dev = SlcanDeviceBus(pty.master_fd)
+    try:
+        emu = make_emulator(dev)
+        drv = DroneCanThrusters("thr", slcan_options(pty.slave_path))
+        drv.open()
+        check_roundtrip(drv, emu)
+        drv.shutdown()
+        deadline = time.monotonic() + 2.0
+        while any(emu.raw_command(e) for e in range(8)) and time.monotonic() < deadline:
+            emu.step(time.monotonic())
+        assert [emu.raw_command(e) for e in range(8)] == [0] * 8
+    finally:
+        dev.shutdown()
+
+
+CHILD = """
+import sys, time
+from sitl.esc_emulator import EscEmulator
+from sitl.slcan_bridge import SlcanDeviceBus
+bus = SlcanDeviceBus(int(sys.argv[1]))
+emu = EscEmulator(bus, status_rate_hz=100.0)
+end = time.monotonic() + float(sys.argv[2])
+while time.monotonic() < end:
+    emu.step(time.monotonic())
+    time.sleep(0.002)
+bus.shutdown()
+"""
+
+
+def test_roundtrip_between_processes(pty):
+    """The SITL side in a child process owns the pty master; the driver runs here."""
+    env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(pty.master_fd), "30"], pass_fds=[pty.master_fd], env=env, cwd=REPO
+    )
+    try:
+        drv = DroneCanThrusters("thr", slcan_options(pty.slave_path))
+        with drv:
+            deadline = time.monotonic() + 20.0
+            want = drv.raw_commands(THRUSTS_N)
+            while time.monotonic() < deadline:
+                drv.command(THRUSTS_N)
+                time.sleep(0.01)
+                drv.poll()
+                st = drv.status()
+                if all(
+                    s is not None and s.rpm == round(3800 * r / 8191) for s, r in zip(st, want, strict=True)
+                ):
+                    break
+            else:
+                pytest.fail(f"no status from the child process: {drv.stats}")
+            assert drv.stats.bad_frames == 0 and drv.bus_ok
+    finally:
+        child.terminate()
+        child.wait(timeout=10)
