@@ -48,7 +48,34 @@ __all__ = ["Pd6Dvl", "Pd6Options", "Pd6Parser", "encode_pd6"]
 BAD = -32768
 """PD6 marker of an invalid velocity component."""
 
-_OTHER = {b"SA": 3, b"TS": 6, b"BE": 4, b"WI": 5, b"WS": 4, b"WE": 4, b"WD": 5}
+
+
+def _floats(fields: list[str]) -> bool:
+    for f in fields:
+        float(f)  # raises ValueError
+    return True
+
+
+def _velocities(fields: list[str]) -> bool:
+    for f in fields[:-1]:
+        int(f)
+    return fields[-1].strip() in ("A", "V")
+
+
+def _ts(fields: list[str]) -> bool:
+    return len(fields[0]) == 14 and fields[0].isdigit() and _floats(fields[1:5]) and fields[5].strip() != ""
+
+
+# sentences that are checked and counted but not used: id -> (field count, validator)
+_OTHER = {
+    b"SA": (3, _floats),
+    b"TS": (6, _ts),
+    b"BE": (4, _velocities),
+    b"WI": (5, _velocities),
+    b"WS": (4, _velocities),
+    b"WE": (4, _velocities),
+    b"WD": (5, _floats),
+}
 
 
 def encode_pd6(
@@ -148,8 +175,8 @@ class Pd6Parser(LineParser):
             if ident in (b"BI", b"BS"):
                 sample = self._velocity(ident, fields, t)
                 return [sample] if ident == self._want else []
-            n = _OTHER.get(ident)
-            if n is None or len(fields) != n:
+            spec = _OTHER.get(ident)
+            if spec is None or len(fields) != spec[0] or not spec[1](fields):
                 return None
             return []
         except (ValueError, UnicodeDecodeError):
@@ -161,10 +188,10 @@ class Pd6Parser(LineParser):
             raise ValueError("bad velocity line")
         raw = [int(v) for v in f[:n]]
         ok = f[n].strip() == "A" and BAD not in raw[:3]
-        a, b, c = (math.nan if v == BAD else v * 1e-3 for v in raw[:3])
+        a, b, c = (math.nan if v == BAD else v / 1000.0 for v in raw[:3])
         fom = math.nan
         if ident == b"BI" and raw[3] != BAD:
-            fom = abs(raw[3]) * 1e-3
+            fom = abs(raw[3]) / 1000.0
         # BS: (T, L, N); BI: (X, Y, Z) — both: starboard, forward, vertical
         return VelocitySample(t=t, vx=b, vy=a, vz=self._zsign * c, valid=ok, altitude=self._altitude, fom=fom)
 

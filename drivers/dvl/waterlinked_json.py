@@ -194,7 +194,7 @@ class WaterLinkedJsonParser(LineParser):
         self.responses: deque[dict[str, Any]] = deque(maxlen=16)
 
     def _parse_line(self, line: bytes, t: float) -> tuple[list[Sample], int] | None:
-        text = line.decode("utf-8", errors="replace")
+        text = line.decode("utf-8", errors="surrogateescape")
         start = text.find("{")
         while start >= 0:
             try:
@@ -204,8 +204,7 @@ class WaterLinkedJsonParser(LineParser):
             if isinstance(obj, dict) and not text[end:].strip():
                 samples = self._decode(obj, t)
                 if samples is not None:
-                    offset = len(text[:start].encode("utf-8", errors="replace"))
-                    return samples, min(offset, len(line))
+                    return samples, len(text[:start].encode("utf-8", errors="surrogateescape"))
             start = text.find("{", start + 1)
         return None
 
