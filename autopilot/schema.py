@@ -31,6 +31,9 @@ def _convert(tp, value, key, file):
         args = typing.get_args(tp)
         if value is None and type(None) in args:
             return None
+        real = [a for a in args if a is not type(None)]
+        if len(real) == 1:  # Optional[X]: X's own error, with its own key
+            return _convert(real[0], value, key, file)
         errors = []
         for arg in args:
             if arg is type(None):

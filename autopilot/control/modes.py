@@ -92,7 +92,10 @@ class ControllerBank:
             return z, BankState(st.mode, None, z, z.copy(), z.copy())
         ctrl = self.controllers[st.mode]
         F_new, cstate, s = ctrl.step(st.ctrl, inp, dt, F_lost)
-        offset = st.offset if st.engaged else st.F_last - F_new
+        if st.engaged:
+            offset = st.offset
+        else:  # arm the transfer offset (none when τ = 0: switch hard)
+            offset = st.F_last - F_new if self.tau > 0 else np.zeros_like(F_new)
         F = F_new + offset
         decay = np.exp(-dt / self.tau) if self.tau > 0 else 0.0
         return F, BankState(st.mode, cstate, offset * decay, F, s)
