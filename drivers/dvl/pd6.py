@@ -49,7 +49,6 @@ BAD = -32768
 """PD6 marker of an invalid velocity component."""
 
 
-
 def _floats(fields: list[str]) -> bool:
     for f in fields:
         float(f)  # raises ValueError
