@@ -87,9 +87,7 @@ def wl_serial_stream(i: int) -> bytes:
 BACKENDS = [
     Backend("dvl", "waterlinked_json", True, check_velocity, stream=wl_json_stream),
     Backend("dvl", "waterlinked_serial", False, check_velocity, stream=wl_serial_stream),
-    Backend(
-        "dvl", "pd6", False, check_velocity, stream=lambda i: encode_pd6(0.5, -0.25, 0.125, altitude=2.0)
-    ),
+    Backend("dvl", "pd6", False, check_velocity, stream=lambda i: encode_pd6(0.5, -0.25, 0.125, altitude=2.0)),
     Backend(
         "gyro",
         "kvh_dsp1760",
@@ -133,6 +131,8 @@ def test_fresh_sample_counted_and_idempotent_close(backend):
             assert isinstance(drv, SensorDriver) and drv.latest() is None
             assert drv.age(time.monotonic()) == math.inf and drv.is_stale(time.monotonic())
             await drv.start()
+            first = await drv.wait_sample(5.0)
+            assert first is not None and first.t <= drv.clock()
             sample = await fresh(drv)
             assert not drv.is_stale(drv.clock()) and 0.0 <= drv.age(drv.clock()) < TIMEOUT
             assert isinstance(sample, MAIN_TYPE[backend.kind])
