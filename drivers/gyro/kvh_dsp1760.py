@@ -226,7 +226,9 @@ class KvhDsp1760(StreamDriver):
 
     def _make_parser(self) -> KvhParser:
         o = self.options
-        return KvhParser(o.rotfmt, o.rotunits, o.rate_hz, o.axis, o.sign, o.temp_c100, o.max_buffer, self.stats)
+        return KvhParser(
+            o.rotfmt, o.rotunits, o.rate_hz, o.axis, o.sign, o.temp_c100, o.max_buffer, self.stats
+        )
 
     async def _open_transport(self) -> Transport:
         return await self.options.open_transport()

@@ -39,7 +39,9 @@ def test_known_names_per_kind():
 
 
 def test_create_builds_typed_options_and_uses_the_clock():
-    drv = registry.create("pressure", "keller", {"url": "/dev/null", "address": 7, "rate_hz": 5}, lambda: 42.0)
+    drv = registry.create(
+        "pressure", "keller", {"url": "/dev/null", "address": 7, "rate_hz": 5}, lambda: 42.0
+    )
     assert isinstance(drv, KellerSeries30)
     assert isinstance(drv.options, KellerOptions)
     assert (drv.options.address, drv.options.rate_hz, drv.options.baudrate) == (7, 5.0, 9600)
@@ -103,7 +105,14 @@ def test_every_parser_satisfies_the_protocol():
     from drivers.gyro.nmea_hdt import NmeaHdtParser
     from drivers.pressure.keller import KellerParser
 
-    for cls in (Pd6Parser, WaterLinkedJsonParser, WaterLinkedSerialParser, KvhParser, NmeaHdtParser, KellerParser):
+    for cls in (
+        Pd6Parser,
+        WaterLinkedJsonParser,
+        WaterLinkedSerialParser,
+        KvhParser,
+        NmeaHdtParser,
+        KellerParser,
+    ):
         p = cls()
         assert isinstance(p, Parser) and p.feed(b"", 0.0) == [] and p.stats == ParserStats()
 
