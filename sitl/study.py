@@ -85,7 +85,7 @@ def simulate(vehicle: VehicleConfig, scn: Scenario, mode: str | None = None, see
            (("eta", 4), ("nu", 4), ("eta_r", 4), ("F", 4), ("Fd", 4), ("u", 8), ("s", 4))}
     sat = np.zeros(K, bool)
     modes = np.zeros(K, int)
-    x = (*ref(0.0)[0][:3], ref(0.0)[0][3], 0.0, 0.0, 0.0, 0.0)  # start on the reference, at rest
+    x = (*(float(q) for q in scn.reference.start), 0.0, 0.0, 0.0, 0.0)  # at rest where the reference starts
     st = bank.initial()
     F_lost = None
     nxt = 0

@@ -7,8 +7,8 @@ Gains are per axis, ordered [surge, sway, heave, yaw]. The sampled-loop check li
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import ClassVar
-from enum import Enum
 
 import numpy as np
 
@@ -17,7 +17,7 @@ from autopilot.errors import GainError
 AXES = ("surge", "sway", "heave", "yaw")
 
 
-class Switching(str, Enum):
+class Switching(StrEnum):
     """Switching function of the sliding-mode laws: ``sign`` (eq 23) or ``tanh`` (eq 30)."""
 
     SIGN = "sign"

@@ -1,0 +1,80 @@
+"""``auv-sitl``: the simulation study (reproduce), Monte Carlo sweeps, and the full-stack SITL."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from autopilot.errors import AutopilotError
+
+DEFAULT_VEHICLE = Path(__file__).resolve().parent.parent / "config" / "cyclops.yaml"
+
+
+def _vehicle(path):
+    from autopilot.config import load_vehicle
+
+    return load_vehicle(path)
+
+
+def cmd_reproduce(args) -> int:
+    from sitl import reproduce
+
+    return reproduce.main(_vehicle(args.vehicle), Path(args.out), plots=not args.no_plots)
+
+
+def cmd_montecarlo(args) -> int:
+    from sitl import montecarlo
+
+    return montecarlo.main(_vehicle(args.vehicle), args.scenario, args.runs, seed=args.seed,
+                           delay=args.delay, out=Path(args.out), spread=args.drag_spread,
+                           controllers=args.controllers.split(","))
+
+
+def cmd_run(args) -> int:
+    from sitl import fullstack
+
+    return fullstack.main(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="auv-sitl", description=__doc__)
+    ap.add_argument("--vehicle", default=str(DEFAULT_VEHICLE), help="vehicle file (default: %(default)s)")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("reproduce", help="the paper's Section 5.1 study for PD+NC, SMC and ISMC")
+    r.add_argument("--out", default="out/reproduce", help="output directory (default: %(default)s)")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.set_defaults(func=cmd_reproduce)
+
+    m = sub.add_parser("montecarlo", help="N vehicles at once: random drag, disturbance seeds, delay")
+    m.add_argument("--scenario", required=True, help="scenario name in config/scenarios or a YAML path")
+    m.add_argument("--runs", type=int, default=1000, help="number of vehicles (default: %(default)s)")
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--delay", type=int, default=None, help="measurement delay in samples (default: scenario's)")
+    m.add_argument("--drag-spread", type=float, default=0.2, help="drag drawn within ±this fraction")
+    m.add_argument("--controllers", default="pd,smc,ismc")
+    m.add_argument("--out", default="out/montecarlo")
+    m.set_defaults(func=cmd_montecarlo)
+
+    f = sub.add_parser("run", help="the full stack: plant process + the real daemon (+ scripted GCS)")
+    f.add_argument("--scenario", default="tank-step")
+    f.add_argument("--speedup", type=float, default=1.0)
+    f.add_argument("--out", default=None)
+    f.set_defaults(func=cmd_run)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except AutopilotError as exc:
+        print(f"auv-sitl: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
