@@ -1,10 +1,10 @@
 """Truth model for simulation: eqs (1)-(5) with the plant's own parameters, integrated by RK4.
 
-The plant is ``f(t, x, F, p)`` kept apart from any controller. It is written on the eight state
-components separately, x = (x, y, z, ψ, u, v, w, r), using only arithmetic, ``abs`` and the
-``cos``/``sin`` it is handed, so the same code runs on Python floats (``math``: one vehicle,
-fast) and on numpy arrays of shape (N,) (``numpy``: N vehicles at once in the Monte Carlo).
-``tests/test_plant.py`` checks it against the matrix form of :mod:`autopilot.model`.
+The plant is ``f(t, x, F, p)`` kept apart from any controller, written on the eight state
+components x = (x, y, z, ψ, u, v, w, r). :func:`advance` is RK4 on it for one vehicle on Python
+floats (hand-inlined for speed); :class:`sitl.batch_plant.BatchPlant` is the same for N
+vehicles on numpy arrays. ``tests/test_plant.py`` checks both against the matrix form of
+:mod:`autopilot.model` and against :func:`rk4_reference`.
 
 Forces on the plant during one controller sample: a held force ``F`` (what the thrusters
 deliver, zero-order hold), plus ``a_sin·sin(ω t + φ)`` (the wave disturbance, evaluated at each
@@ -80,30 +80,84 @@ def f(x, F, c: PlantCoeffs, cos=math.cos, sin=math.sin):
 
 
 def advance(x, F, c: PlantCoeffs, t0: float, T: float, n_sub: int,
-            a_sin=(0.0, 0.0, 0.0, 0.0), omega: float = 0.0, phase=0.0,
-            cos=math.cos, sin=math.sin):
-    """Integrate over one controller sample [t0, t0+T] with ``n_sub`` RK4 steps (h = T/n_sub).
+            a_sin=(0.0, 0.0, 0.0, 0.0), omega: float = 0.0, phase: float = 0.0):
+    """Integrate one vehicle over one controller sample [t0, t0+T] with ``n_sub`` classical RK4
+    steps (h = T/n_sub), on Python floats.
 
     ``F`` is held; the disturbance ``a_sin·sin(ω t + phase)`` varies within the sample. Returns
-    the new 8-tuple state.
+    the new 8-tuple state. This is :func:`f` inlined by hand (the single-vehicle study must run
+    ≥ 1000× real time); ``tests/test_plant.py`` checks it against RK4 on :func:`f`.
     """
+    cos, sin = math.cos, math.sin
+    X, Y, Z, P, U, V, W, R = (float(q) for q in x)
+    F0, F1, F2, F3 = (float(q) for q in F)
+    a0, a1, a2, a3 = (float(q) for q in a_sin)
+    m_u, m_v, dm, g_w = c.m_u, c.m_v, c.dm, c.g_w
+    i_mu, i_mv, i_mw, i_Ir = c.i_mu, c.i_mv, c.i_mw, c.i_Ir
+    k_u, k_uu, k_v, k_vv, k_w, k_ww, k_r, k_rr = c.k_u, c.k_uu, c.k_v, c.k_vv, c.k_w, c.k_ww, c.k_r, c.k_rr
     h = T / n_sub
-    h2 = 0.5 * h
-    a0, a1, a2, a3 = a_sin
-    F0, F1, F2, F3 = F
+    h2, h6 = 0.5 * h, h / 6.0
     for i in range(n_sub):
         t = t0 + i * h
-        s_a = sin(omega * t + phase)
-        s_b = sin(omega * (t + h2) + phase)
-        s_c = sin(omega * (t + h) + phase)
-        Fa = (F0 + a0 * s_a, F1 + a1 * s_a, F2 + a2 * s_a, F3 + a3 * s_a)
-        Fb = (F0 + a0 * s_b, F1 + a1 * s_b, F2 + a2 * s_b, F3 + a3 * s_b)
-        Fc = (F0 + a0 * s_c, F1 + a1 * s_c, F2 + a2 * s_c, F3 + a3 * s_c)
-        k1 = f(x, Fa, c, cos, sin)
-        k2 = f(tuple(xi + h2 * ki for xi, ki in zip(x, k1, strict=True)), Fb, c, cos, sin)
-        k3 = f(tuple(xi + h2 * ki for xi, ki in zip(x, k2, strict=True)), Fb, c, cos, sin)
-        k4 = f(tuple(xi + h * ki for xi, ki in zip(x, k3, strict=True)), Fc, c, cos, sin)
-        h6 = h / 6.0
-        x = tuple(xi + h6 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
-                  for xi, q1, q2, q3, q4 in zip(x, k1, k2, k3, k4, strict=True))
+        sa, sb, sc = sin(omega * t + phase), sin(omega * (t + h2) + phase), sin(omega * (t + h) + phase)
+        # stage 1
+        cp, sp = cos(P), sin(P)
+        x1, y1, p1 = cp * U - sp * V, sp * U + cp * V, R
+        u1 = (F0 + a0 * sa + m_v * V * R - (k_u + k_uu * abs(U)) * U) * i_mu
+        v1 = (F1 + a1 * sa - m_u * U * R - (k_v + k_vv * abs(V)) * V) * i_mv
+        w1 = (F2 + a2 * sa - g_w - (k_w + k_ww * abs(W)) * W) * i_mw
+        r1 = (F3 + a3 * sa - dm * U * V - (k_r + k_rr * abs(R)) * R) * i_Ir
+        # stage 2
+        Pb, Ub, Vb, Wb, Rb = P + h2 * p1, U + h2 * u1, V + h2 * v1, W + h2 * w1, R + h2 * r1
+        cp, sp = cos(Pb), sin(Pb)
+        x2, y2, z2, p2 = cp * Ub - sp * Vb, sp * Ub + cp * Vb, Wb, Rb
+        u2 = (F0 + a0 * sb + m_v * Vb * Rb - (k_u + k_uu * abs(Ub)) * Ub) * i_mu
+        v2 = (F1 + a1 * sb - m_u * Ub * Rb - (k_v + k_vv * abs(Vb)) * Vb) * i_mv
+        w2 = (F2 + a2 * sb - g_w - (k_w + k_ww * abs(Wb)) * Wb) * i_mw
+        r2 = (F3 + a3 * sb - dm * Ub * Vb - (k_r + k_rr * abs(Rb)) * Rb) * i_Ir
+        # stage 3
+        Pb, Ub, Vb, Wb, Rb = P + h2 * p2, U + h2 * u2, V + h2 * v2, W + h2 * w2, R + h2 * r2
+        cp, sp = cos(Pb), sin(Pb)
+        x3, y3, z3, p3 = cp * Ub - sp * Vb, sp * Ub + cp * Vb, Wb, Rb
+        u3 = (F0 + a0 * sb + m_v * Vb * Rb - (k_u + k_uu * abs(Ub)) * Ub) * i_mu
+        v3 = (F1 + a1 * sb - m_u * Ub * Rb - (k_v + k_vv * abs(Vb)) * Vb) * i_mv
+        w3 = (F2 + a2 * sb - g_w - (k_w + k_ww * abs(Wb)) * Wb) * i_mw
+        r3 = (F3 + a3 * sb - dm * Ub * Vb - (k_r + k_rr * abs(Rb)) * Rb) * i_Ir
+        # stage 4
+        Pb, Ub, Vb, Wb, Rb = P + h * p3, U + h * u3, V + h * v3, W + h * w3, R + h * r3
+        cp, sp = cos(Pb), sin(Pb)
+        x4, y4, z4, p4 = cp * Ub - sp * Vb, sp * Ub + cp * Vb, Wb, Rb
+        u4 = (F0 + a0 * sc + m_v * Vb * Rb - (k_u + k_uu * abs(Ub)) * Ub) * i_mu
+        v4 = (F1 + a1 * sc - m_u * Ub * Rb - (k_v + k_vv * abs(Vb)) * Vb) * i_mv
+        w4 = (F2 + a2 * sc - g_w - (k_w + k_ww * abs(Wb)) * Wb) * i_mw
+        r4 = (F3 + a3 * sc - dm * Ub * Vb - (k_r + k_rr * abs(Rb)) * Rb) * i_Ir
+        X += h6 * (x1 + 2.0 * (x2 + x3) + x4)
+        Y += h6 * (y1 + 2.0 * (y2 + y3) + y4)
+        Z += h6 * (W + 2.0 * (z2 + z3) + z4)
+        P += h6 * (p1 + 2.0 * (p2 + p3) + p4)
+        U += h6 * (u1 + 2.0 * (u2 + u3) + u4)
+        V += h6 * (v1 + 2.0 * (v2 + v3) + v4)
+        W += h6 * (w1 + 2.0 * (w2 + w3) + w4)
+        R += h6 * (r1 + 2.0 * (r2 + r3) + r4)
+    return (X, Y, Z, P, U, V, W, R)
+
+
+def rk4_reference(x, F, c: PlantCoeffs, t0: float, T: float, n_sub: int,
+                  a_sin=(0.0, 0.0, 0.0, 0.0), omega: float = 0.0, phase: float = 0.0):
+    """Plain RK4 on :func:`f` (readable, slow): the yardstick the fast integrators are tested on."""
+    h = T / n_sub
+    x = tuple(float(q) for q in x)
+
+    def force(t):
+        s_ = math.sin(omega * t + phase)
+        return tuple(Fi + ai * s_ for Fi, ai in zip(F, a_sin, strict=True))
+
+    for i in range(n_sub):
+        t = t0 + i * h
+        k1 = f(x, force(t), c)
+        k2 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k1, strict=True)), force(t + 0.5 * h), c)
+        k3 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k2, strict=True)), force(t + 0.5 * h), c)
+        k4 = f(tuple(a + h * b for a, b in zip(x, k3, strict=True)), force(t + h), c)
+        x = tuple(a + h / 6.0 * (q1 + 2 * q2 + 2 * q3 + q4)
+                  for a, q1, q2, q3, q4 in zip(x, k1, k2, k3, k4, strict=True))
     return x

@@ -89,6 +89,8 @@ def simulate(vehicle: VehicleConfig, scn: Scenario, mode: str | None = None, see
     st = bank.initial()
     F_lost = None
     nxt = 0
+    # the random disturbance sequence, drawn up front from its own stream of the seed
+    d_rand_seq = d_rand * np.random.default_rng([scn.seed if seed is None else seed, 1]).uniform(-1.0, 1.0, (K, 4))
     for k in range(K):
         t = k * T
         eta = np.array(x[:4])
@@ -96,6 +98,7 @@ def simulate(vehicle: VehicleConfig, scn: Scenario, mode: str | None = None, see
         eta_m, nu_m = measure(eta, nu)
         t_ref = t - d * T if scn.sensors.reference_at_measurement_time else t
         r, rd, rdd = ref(max(t_ref, 0.0))
+        r_now = r if t_ref == t else ref(t)[0]
         inp = ControlInput(eta_m, nu_m, r, rd, rdd)
         while nxt < len(schedule) and schedule[nxt][0] <= t + 1e-9:
             st = bank.switch(st, schedule[nxt][1], inp)
@@ -103,8 +106,8 @@ def simulate(vehicle: VehicleConfig, scn: Scenario, mode: str | None = None, see
         F, st = bank.step(st, inp, T, F_lost)
         res = alloc.allocate(F)
         F_lost = res.F_lost
-        hold = res.F + d_const + d_rand * rng.uniform(-1.0, 1.0, 4)
-        out["eta"][k], out["nu"][k], out["eta_r"][k] = eta, nu, ref(t)[0]
+        hold = res.F + d_const + d_rand_seq[k]
+        out["eta"][k], out["nu"][k], out["eta_r"][k] = eta, nu, r_now
         out["F"][k], out["Fd"][k], out["u"][k], out["s"][k] = F, res.F, res.u, st.s
         sat[k], modes[k] = bool(res.saturated), int(st.mode)
         x = advance(x, tuple(hold.tolist()), coeffs, t, T, scn.substeps, a_sin, omega, dist.sinusoid.phase)

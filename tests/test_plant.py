@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from autopilot.model import J, body_acceleration
-from sitl.plant import PlantCoeffs, advance, f
+from sitl.batch_plant import BatchPlant
+from sitl.plant import PlantCoeffs, advance, f, rk4_reference
 
 
 def test_component_form_matches_matrix_model(params):
@@ -20,18 +21,30 @@ def test_component_form_matches_matrix_model(params):
         np.testing.assert_allclose(xd[4:], body_acceleration(params, x[4:], F), rtol=1e-10, atol=1e-12)
 
 
+def test_fast_single_integrator_matches_plain_rk4(params):
+    c = PlantCoeffs.from_params(params)
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        x = tuple(rng.normal(size=8) * 0.3)
+        F = tuple(rng.normal(scale=30, size=4))
+        a = advance(x, F, c, 0.7, 0.1, 10, (10, 10, 0, 0), 0.8, 0.3)
+        b = rk4_reference(x, F, c, 0.7, 0.1, 10, (10, 10, 0, 0), 0.8, 0.3)
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15)
+
+
 def test_batch_matches_single(params):
     rng = np.random.default_rng(1)
     N = 5
     factors = rng.uniform(0.8, 1.2, size=(4, N))
-    cb = PlantCoeffs.batch(params, factors)
-    xb = tuple(rng.normal(size=N) * 0.2 for _ in range(8))
-    F = (10.0, -5.0, 3.0, 1.0)
-    out = advance(xb, F, cb, 0.0, 0.1, 10, (10, 10, 0, 0), 0.8, cos=np.cos, sin=np.sin)
+    plant = BatchPlant(params, factors)
+    X = rng.normal(size=(8, N)) * 0.2
+    F = np.array([10.0, -5.0, 3.0, 1.0])[:, None] * np.ones(N)
+    phase = rng.uniform(0, 6, N)
+    out = plant.advance(X, F, 0.0, 0.1, 10, (10, 10, 0, 0), 0.8, phase)
     for j in range(N):
         cj = PlantCoeffs.from_params(params.scaled_drag(factors[:, j]))
-        oj = advance(tuple(float(q[j]) for q in xb), F, cj, 0.0, 0.1, 10, (10, 10, 0, 0), 0.8)
-        np.testing.assert_allclose([q[j] for q in out], oj, rtol=1e-12, atol=1e-14)
+        oj = advance(X[:, j], F[:, j], cj, 0.0, 0.1, 10, (10, 10, 0, 0), 0.8, phase[j])
+        np.testing.assert_allclose(out[:, j], oj, rtol=1e-12, atol=1e-14)
 
 
 def test_rk4_converges_fourth_order(params):

@@ -93,6 +93,10 @@ class Allocator:
         self.u_max = float(u_max)
         self.B_pinv = weighted_pinv(self.B, self.W)
         self.groups = _groups(self.B)
+        # (G, n_thr) membership: one group scale per thruster by a matrix product (batch-friendly)
+        self._member = np.zeros((len(self.groups), self.B.shape[1]))
+        for gi, (_, thr) in enumerate(self.groups):
+            self._member[gi, thr] = 1.0
 
     def allocate(self, F) -> AllocationResult:
         """Thrusts for the body force/torque ``F`` (4, …); never above ``u_max`` in magnitude.
@@ -103,14 +107,14 @@ class Allocator:
         F = np.asarray(F, dtype=float)
         finite = np.all(np.isfinite(F), axis=0)
         F_safe = np.where(finite, F, 0.0)
-        u = np.tensordot(self.B_pinv, F_safe, axes=1)
-        scale = np.ones((len(self.groups),) + F.shape[1:])
-        for gi, (_, thr) in enumerate(self.groups):
-            peak = np.max(np.abs(u[thr]), axis=0)
-            scale[gi] = np.where(peak > self.u_max, self.u_max / np.maximum(peak, 1e-300), 1.0)
-            u[thr] = u[thr] * scale[gi]
-        u = np.clip(u, -self.u_max, self.u_max)  # guards rounding only
-        delivered = np.tensordot(self.B, u, axes=1)
+        u = self.B_pinv @ F_safe
+        absu = np.abs(u)
+        m = self._member.reshape(self._member.shape + (1,) * (u.ndim - 1))
+        peak = np.max(m * absu, axis=1)  # (G, …) largest thrust per group
+        scale = np.minimum(1.0, self.u_max / np.maximum(peak, 1e-300))
+        u = u * (self._member.T @ scale)
+        np.clip(u, -self.u_max, self.u_max, out=u)  # guards rounding only
+        delivered = self.B @ u
         saturated = np.any(scale < 1.0, axis=0) | ~finite
         return AllocationResult(u=u, F=delivered, F_lost=F_safe - delivered, scale=scale,
                                 saturated=saturated)

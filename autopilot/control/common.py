@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.control.gains import Switching
-from autopilot.model.dynamics import _col, eta_dot, inverse_dynamics, wrap_angle
+from autopilot.model.dynamics import _col, eta_dot, inverse_dynamics
 from autopilot.model.params import VehicleParams
 
 
@@ -35,8 +35,8 @@ class ControlInput:
 
     def errors(self):
         """e = η_r − η (yaw wrapped to [−π, π)) and ė = η̇_r − J(ψ)ν (eqs 4, 15)."""
-        e = np.asarray(self.eta_r, dtype=float) - np.asarray(self.eta, dtype=float)
-        e = np.concatenate([e[:3], wrap_angle(e[3:4])])
+        e = np.asarray(self.eta_r, dtype=float) - np.asarray(self.eta, dtype=float)  # a new array
+        e[3] = (e[3] + np.pi) % (2.0 * np.pi) - np.pi  # wrap_angle, in place
         e_dot = np.asarray(self.eta_r_dot, dtype=float) - eta_dot(self.nu, self.psi)
         return e, e_dot
 
@@ -57,6 +57,11 @@ def cancellation_force(p: VehicleParams, inp: ControlInput, eta_ddot_cmd):
     return inverse_dynamics(p, inp.nu, inp.psi, eta_ddot_cmd)
 
 
-def col(a, like):
-    """Per-axis gain vector shaped to broadcast against a (4, ...) array."""
-    return _col(np.asarray(a, dtype=float), like)
+def col(a: np.ndarray, like):
+    """Per-axis gain array (4,) shaped to broadcast against a (4, ...) array."""
+    return _col(a, like)
+
+
+def as_arrays(gains, names) -> dict:
+    """The named per-axis gains of a gain set as float arrays (built once per controller)."""
+    return {n: np.asarray(getattr(gains, n), dtype=float) for n in names}

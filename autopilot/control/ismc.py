@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.control.common import ControlInput, cancellation_force, col, switch
+from autopilot.control.common import ControlInput, as_arrays, cancellation_force, col, switch
 from autopilot.control.gains import ISMCGains
 from autopilot.model.dynamics import eta_dot
 from autopilot.model.params import VehicleParams
@@ -45,6 +45,7 @@ class ISMC:
     def __init__(self, params: VehicleParams, gains: ISMCGains):
         self.params = params
         self.gains = gains
+        self.k = as_arrays(gains, ('k_p', 'k_i', 'k_d', 'k_sw', 'omega'))
 
     def reset(self, inp: ControlInput) -> ISMCState:
         return ISMCState(integral=np.zeros_like(np.asarray(inp.eta, dtype=float)), s0=None)
@@ -52,21 +53,23 @@ class ISMC:
     def step(self, state: ISMCState, inp: ControlInput, dt: float, F_lost=None):
         """Return (F, new state, s). ``F_lost``: body-frame force the last allocation could not
         deliver (N, N·m), used for conditional integration; None means nothing was lost."""
-        g = self.gains
+        g, k = self.gains, self.k
         e, e_dot = inp.errors()
-        k_p, k_i, k_d = col(g.k_p, e), col(g.k_i, e), col(g.k_d, e)
-        integrate = np.ones_like(e, dtype=bool)
-        if F_lost is not None:
+        k_p, k_i, k_d = col(k['k_p'], e), col(k['k_i'], e), col(k['k_d'], e)
+        if F_lost is None:
+            integral = state.integral + dt * e
+        else:
             lost_nav = eta_dot(F_lost, inp.psi)  # J(ψ)·F_lost: same rotation as for velocities
-            integrate = ~((np.abs(lost_nav) > 1e-9) & (np.sign(e) == np.sign(lost_nav)))
-        integral = state.integral + np.where(integrate, dt * e, 0.0)
+            hold = (np.abs(lost_nav) > 1e-9) & (np.sign(e) == np.sign(lost_nav))
+            integral = state.integral + np.where(hold, 0.0, dt * e)
         s_raw = k_p * e + k_i * integral + k_d * e_dot
         s0 = s_raw if state.s0 is None else state.s0
         s = s_raw - s0  # eq (16)
         # anti-windup bound on |s| by back-calculating the integral
-        bound = g.s_limit * col(g.omega, e)
+        bound = g.s_limit * col(k["omega"], e)
         s_clipped = np.clip(s, -bound, bound)
-        integral = integral - (s - s_clipped) / k_i
-        s = s_clipped
-        a = inp.eta_r_ddot + (k_p * e_dot + k_i * e + col(g.k_sw, e) * switch(g.switching, s, g.omega)) / k_d
+        if np.any(s_clipped != s):
+            integral = integral - (s - s_clipped) / k_i
+            s = s_clipped
+        a = inp.eta_r_ddot + (k_p * e_dot + k_i * e + col(k['k_sw'], e) * switch(g.switching, s, k['omega'])) / k_d
         return cancellation_force(self.params, inp, a), ISMCState(integral, s0), s

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from autopilot.control.common import ControlInput, cancellation_force, col, switch
+from autopilot.control.common import ControlInput, as_arrays, cancellation_force, col, switch
 from autopilot.control.gains import SMCGains
 from autopilot.model.params import VehicleParams
 
@@ -30,15 +30,16 @@ class SMC:
     def __init__(self, params: VehicleParams, gains: SMCGains):
         self.params = params
         self.gains = gains
+        self.k = as_arrays(gains, ('lam', 'k_sw', 'omega'))
 
     def reset(self, inp: ControlInput) -> SMCState:
         return SMCState()
 
     def step(self, state: SMCState, inp: ControlInput, dt: float, F_lost=None):
         """Return (F, new state, s)."""
-        g = self.gains
+        g, k = self.gains, self.k
         e, e_dot = inp.errors()
-        lam = col(g.lam, e)
+        lam = col(k['lam'], e)
         s = e_dot + lam * e  # eq (15)
-        a = inp.eta_r_ddot + lam * e_dot + col(g.k_sw, e) * switch(g.switching, s, g.omega)
+        a = inp.eta_r_ddot + lam * e_dot + col(k['k_sw'], e) * switch(g.switching, s, k['omega'])
         return cancellation_force(self.params, inp, a), state, s

@@ -93,7 +93,7 @@ def coriolis_times_nu(masses, nu):
     """C(ν)ν of eq (2), element-wise: [−m_v v r, m_u u r, 0, (m_v − m_u) u v]."""
     u, v, r = nu[0], nu[1], nu[3]
     m_u, m_v = masses[0], masses[1]
-    return np.stack([-m_v * v * r, m_u * u * r, np.zeros_like(u), (m_v - m_u) * u * v])
+    return np.array([-m_v * v * r, m_u * u * r, 0.0 * u, (m_v - m_u) * u * v])
 
 
 def damping_times_nu(lin, quad, nu):
@@ -103,8 +103,11 @@ def damping_times_nu(lin, quad, nu):
 
 def _col(a, like):
     """Reshape a per-axis vector (4,) so it broadcasts against ``like`` of shape (4, ...)."""
+    nd = like.ndim if isinstance(like, np.ndarray) else np.ndim(like)
+    if nd <= 1:
+        return a
     a = np.asarray(a)
-    return a.reshape(a.shape + (1,) * (np.ndim(like) - a.ndim)) if a.ndim == 1 else a
+    return a.reshape(a.shape + (1,) * (nd - a.ndim)) if a.ndim == 1 else a
 
 
 def body_acceleration(p: VehicleParams, nu, F):
@@ -126,9 +129,9 @@ def inverse_dynamics(p: VehicleParams, nu, psi, eta_ddot):
     c, s = np.cos(psi), np.sin(psi)
     a = np.asarray(eta_ddot, dtype=float)
     # Jᵀ a: rotate the navigation-frame acceleration into the body frame
-    a_body = np.stack([c * a[0] + s * a[1], -s * a[0] + c * a[1], a[2], a[3]])
+    a_body = np.array([c * a[0] + s * a[1], -s * a[0] + c * a[1], a[2], a[3]])
     r = nu[3]
-    S_nu = np.stack([-r * nu[1], r * nu[0], np.zeros_like(r), np.zeros_like(r)])
+    S_nu = np.array([-r * nu[1], r * nu[0], 0.0 * r, 0.0 * r])
     masses = _col(p.masses, nu)
     return (masses * (a_body - S_nu) + coriolis_times_nu(masses, nu)
             + damping_times_nu(_col(p.linear_drag, nu), _col(p.quadratic_drag, nu), nu))
@@ -138,11 +141,11 @@ def eta_dot(nu, psi):
     """η̇ = J(ψ) ν, eq (4), element-wise."""
     nu = np.asarray(nu, dtype=float)
     c, s = np.cos(psi), np.sin(psi)
-    return np.stack([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2], nu[3]])
+    return np.array([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2], nu[3]])
 
 
 def body_from_nav(vec, psi):
     """Jᵀ(ψ) vec: a navigation-frame 4-vector expressed in the body frame."""
     vec = np.asarray(vec, dtype=float)
     c, s = np.cos(psi), np.sin(psi)
-    return np.stack([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], vec[2], vec[3]])
+    return np.array([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], vec[2], vec[3]])

@@ -3,8 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
+
+
+def _frozen(values) -> np.ndarray:
+    a = np.array(values, dtype=float)
+    a.flags.writeable = False  # cached on the frozen params: nobody may change it
+    return a
 
 
 @dataclass(frozen=True)
@@ -37,20 +44,20 @@ class VehicleParams:
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0 (got {getattr(self, name)!r})")
 
-    @property
+    @cached_property
     def masses(self) -> np.ndarray:
         """Diagonal of M: [m_u, m_v, m_w, I_r] (kg, kg, kg, kg·m²)."""
-        return np.array([self.m_u, self.m_v, self.m_w, self.I_r])
+        return _frozen([self.m_u, self.m_v, self.m_w, self.I_r])
 
-    @property
+    @cached_property
     def linear_drag(self) -> np.ndarray:
         """[k_u, k_v, k_w, k_r]."""
-        return np.array([self.k_u, self.k_v, self.k_w, self.k_r])
+        return _frozen([self.k_u, self.k_v, self.k_w, self.k_r])
 
-    @property
+    @cached_property
     def quadratic_drag(self) -> np.ndarray:
         """[k_u|u|, k_v|v|, k_w|w|, k_r|r|]."""
-        return np.array([self.k_uu, self.k_vv, self.k_ww, self.k_rr])
+        return _frozen([self.k_uu, self.k_vv, self.k_ww, self.k_rr])
 
     def scaled_drag(self, factors) -> VehicleParams:
         """A copy with the linear and quadratic drag of each axis multiplied by ``factors[i]``
