@@ -16,6 +16,7 @@ from autopilot.control.allocation import Allocator, cyclops_B
 from autopilot.control.gains import GainSet
 from autopilot.control.reference import SetpointFilter
 from autopilot.control.sampled import validate_sampled
+from autopilot.daemon.settings import DaemonConfig
 from autopilot.errors import ConfigError
 from autopilot.model.params import VehicleParams
 from autopilot.schema import build
@@ -98,7 +99,7 @@ class ReferenceConfig:
 
 @dataclass(frozen=True)
 class VehicleConfig:
-    """The control-core part of a vehicle file."""
+    """A vehicle file: the control core's sections plus ``daemon`` (drivers, safety, logs …)."""
 
     name: str = "cyclops"
     geometry: Geometry = field(default_factory=Geometry)
@@ -106,6 +107,7 @@ class VehicleConfig:
     allocation: AllocationConfig = field(default_factory=AllocationConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    daemon: DaemonConfig = field(default_factory=DaemonConfig)
 
     def __post_init__(self):
         if self.model is None:

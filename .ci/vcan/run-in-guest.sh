@@ -212,13 +212,14 @@ mount -o bind /proc /host/proc
 mount -o bind /sys /host/sys
 mount -o bind /dev /host/dev
 mount -t devpts -o newinstance,ptmxmode=0666 devpts /host/dev/pts
-mount -t tmpfs tmpfs /host/dev/shm
-mount -t tmpfs -o mode=1777 tmpfs /host/tmp
-cp /cmd.sh /host/tmp/.auv-guest-cmd.sh
+# The host's /tmp stays visible (no tmpfs over it): CI clones may live under /tmp. Temporary
+# files go to a tmpfs instead (9p cannot truncate an unlinked file, which pytest's capture does).
+mount -t tmpfs -o mode=1777 tmpfs /host/dev/shm
+export TMPDIR=/dev/shm
 chroot /host /bin/sh -c 'ip link set lo up && ip link add dev vcan0 type vcan && ip link set up vcan0' \
     || fail "creating vcan0"
 say "vcan0 is up; running the command (uptime $(cut -d' ' -f1 /proc/uptime) s)"
-chroot /host /bin/bash /tmp/.auv-guest-cmd.sh
+chroot /host /bin/bash "$job/cmd.sh"
 rc=$?
 echo "AUV_GUEST_EXIT=$rc"
 sync

@@ -1,0 +1,152 @@
+"""Config sections of the daemon (plain frozen dataclasses; read by :mod:`autopilot.config`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+
+class Action(StrEnum):
+    """What a failsafe does. ``hold``: keep depth and heading with what is still measured (the
+    horizontal axes get zero force); ``surface``: zero force except an upward heave force of
+    ``safety.surface_thrust``; ``disarm``: zero thrust, disarmed; ``warn``: report only."""
+
+    WARN = "warn"
+    HOLD = "hold"
+    SURFACE = "surface"
+    DISARM = "disarm"
+
+
+@dataclass(frozen=True)
+class DriverSpec:
+    """A driver picked by name from :mod:`drivers.registry`, with its own options (the driver
+    checks them: an unknown option is an error naming it)."""
+
+    driver: str
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    dvl: DriverSpec | None = None
+    gyro: DriverSpec | None = None
+    pressure: DriverSpec | None = None
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """``water_density`` kg/m³, ``gravity`` m/s², ``depth_formula`` hydrostatic | unesco,
+    ``latitude`` deg (UNESCO), ``surface_samples`` pressure samples averaged at start-up for
+    p_surface, ``surface_pressure`` Pa to use instead (0 = measure), ``initial_heading`` rad
+    (a FOG gives rate only: heading is integrated from this), ``dvl_to_body_yaw`` rad."""
+
+    water_density: float = 1025.0
+    gravity: float = 9.80665
+    depth_formula: str = "hydrostatic"
+    latitude: float = 36.0
+    surface_samples: int = 10
+    surface_pressure: float = 0.0
+    initial_heading: float = 0.0
+    use_dvl_position: bool = True
+
+    def __post_init__(self):
+        if not 900 <= self.water_density <= 1100:
+            raise ValueError(f"water_density must be in [900, 1100] kg/m³, got {self.water_density}")
+        if not 9.7 <= self.gravity <= 9.9:
+            raise ValueError(f"gravity must be in [9.7, 9.9] m/s², got {self.gravity}")
+        if self.depth_formula not in ("hydrostatic", "unesco"):
+            raise ValueError(f"depth_formula must be hydrostatic or unesco, got {self.depth_formula!r}")
+        if not 1 <= self.surface_samples <= 1000:
+            raise ValueError("surface_samples must be in [1, 1000]")
+
+
+@dataclass(frozen=True)
+class ThrustersConfig:
+    """``driver`` name in the registry (kind "thrusters") and its options (bus, channel,
+    curves …); ``status_required``: a thruster whose ESC status is stale is a fault."""
+
+    driver: str = "dronecan"
+    options: dict[str, Any] = field(default_factory=dict)
+    status_required: bool = True
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Failsafes and limits. Timeouts in s, depths in m, forces in N."""
+
+    depth_limit: float = 100.0
+    surface_thrust: float = 20.0
+    dvl_stale: Action = Action.HOLD
+    gyro_stale: Action = Action.SURFACE
+    pressure_stale: Action = Action.SURFACE
+    thruster_fault: Action = Action.DISARM
+    depth_exceeded: Action = Action.SURFACE
+    loop_fault: Action = Action.DISARM
+    gcs_lost: Action = Action.HOLD
+    gcs_timeout: float = 5.0
+    setpoint_lost: Action = Action.HOLD
+    setpoint_timeout: float = 1.0
+    arm_requires_fresh: tuple[str, ...] = ("dvl", "gyro", "pressure", "thrusters")
+    disarm_on_overruns: int = 20  # consecutive overruns → loop_fault
+
+    def __post_init__(self):
+        if not 0 < self.depth_limit <= 1000:
+            raise ValueError(f"depth_limit must be in (0, 1000] m, got {self.depth_limit}")
+        if not 0 <= self.surface_thrust <= 100:
+            raise ValueError(f"surface_thrust must be in [0, 100] N, got {self.surface_thrust}")
+        for k in ("gcs_timeout", "setpoint_timeout"):
+            if not 0.1 <= getattr(self, k) <= 600:
+                raise ValueError(f"{k} must be in [0.1, 600] s")
+        for s in self.arm_requires_fresh:
+            if s not in ("dvl", "gyro", "pressure", "thrusters"):
+                raise ValueError(f"arm_requires_fresh: unknown sensor {s!r}")
+        if not 1 <= self.disarm_on_overruns <= 1000:
+            raise ValueError("disarm_on_overruns must be in [1, 1000]")
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    """Per-cycle CSV log: ``dir`` (created), rotated at ``rotate_bytes``, ``keep`` files,
+    flushed every ``flush_interval`` s (≤ 1 s: a power cut loses at most that)."""
+
+    dir: str = "/var/log/auv-autopilot"
+    enabled: bool = True
+    rotate_bytes: int = 50_000_000
+    keep: int = 20
+    flush_interval: float = 1.0
+
+    def __post_init__(self):
+        if not 10_000 <= self.rotate_bytes <= 10_000_000_000:
+            raise ValueError("rotate_bytes must be in [1e4, 1e10]")
+        if not 0.05 <= self.flush_interval <= 1.0:
+            raise ValueError("flush_interval must be in [0.05, 1] s")
+        if not 1 <= self.keep <= 10_000:
+            raise ValueError("keep must be in [1, 10000]")
+
+
+@dataclass(frozen=True)
+class ClockConfig:
+    """``speedup`` > 1 runs the loop on simulated time (SITL only); ``epoch`` the shared
+    monotonic start, 0 = now. Environment AUV_CLOCK_SPEEDUP / AUV_CLOCK_EPOCH override."""
+
+    speedup: float = 1.0
+    epoch: float = 0.0
+
+    def __post_init__(self):
+        if not 0.01 <= self.speedup <= 1000:
+            raise ValueError("speedup must be in [0.01, 1000]")
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    """The daemon's own sections; ``state_dir`` holds persisted parameters and signing state."""
+
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    thrusters: ThrustersConfig = field(default_factory=ThrustersConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+    clock: ClockConfig = field(default_factory=ClockConfig)
+    state_dir: str = "/var/lib/auv-autopilot"
+    mavlink: dict[str, Any] = field(default_factory=dict)
