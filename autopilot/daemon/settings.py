@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
+from autopilot.daemon.mavlink.settings import MavlinkConfig
+
 
 class Action(StrEnum):
     """What a failsafe does. ``hold``: keep depth and heading with what is still measured (the
@@ -149,4 +151,4 @@ class DaemonConfig:
     log: LogConfig = field(default_factory=LogConfig)
     clock: ClockConfig = field(default_factory=ClockConfig)
     state_dir: str = "/var/lib/auv-autopilot"
-    mavlink: dict[str, Any] = field(default_factory=dict)
+    mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
