@@ -340,9 +340,12 @@ class DriverStats(ParserStats):
         Requests the device did not answer in time (polled devices only).
     last_error : str
         ``repr`` of the last transport error ("" if none).
+    listener_errors : int
+        Exceptions raised by :meth:`SensorDriver.add_listener` callbacks.
     """
 
     transport_errors: int = 0
+    listener_errors: int = 0
     opens: int = 0
     bytes_read: int = 0
     samples: int = 0
@@ -389,8 +392,15 @@ class SensorDriver(ABC):
         self._closed = False
         self._new_sample: asyncio.Event | None = None
         self._waiters: list[tuple[Callable[[Any], bool], asyncio.Future[Any]]] = []
+        self._listeners: list[Callable[[Sample], None]] = []
 
     # -- public API ---------------------------------------------------------------------------
+
+    def add_listener(self, callback: Callable[[Sample], None]) -> None:
+        """Call ``callback(sample)`` for every sample, in order, from the reader task (so a
+        consumer that integrates, such as heading from a rate gyro, sees all of them). It must
+        be quick; an exception in it is counted in ``stats.listener_errors``, never raised."""
+        self._listeners.append(callback)
 
     async def start(self) -> None:
         """Spawn the reader task, which opens the transport and keeps it open.
@@ -476,6 +486,11 @@ class SensorDriver(ABC):
             return
         for s in samples:
             self._latest[type(s)] = s
+            for cb in self._listeners:
+                try:
+                    cb(s)
+                except Exception:  # a consumer's bug must not stop the reader
+                    self.stats.listener_errors += 1
         self._last_sample = samples[-1]
         self.stats.samples += len(samples)
         if self._new_sample is not None:

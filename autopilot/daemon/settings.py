@@ -142,7 +142,9 @@ class ClockConfig:
 
 @dataclass(frozen=True)
 class DaemonConfig:
-    """The daemon's own sections; ``state_dir`` holds persisted parameters and signing state."""
+    """The daemon's own sections; ``state_dir`` holds persisted parameters and signing state.
+    After ``startup_timeout`` the daemon reports READY=1 even if a sensor is missing (with
+    STATUS saying which): the loop then runs disarmed and pre-arm checks refuse to arm."""
 
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
@@ -151,4 +153,5 @@ class DaemonConfig:
     log: LogConfig = field(default_factory=LogConfig)
     clock: ClockConfig = field(default_factory=ClockConfig)
     state_dir: str = "/var/lib/auv-autopilot"
+    startup_timeout: float = 30.0  # s to wait for every sensor and the CAN bus before READY=1
     mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)

@@ -1,0 +1,356 @@
+"""The vehicle: one control cycle (estimate → reference → controller → allocation → thrusters)
+plus the requests a ground station may make (:class:`~autopilot.daemon.api.VehicleAPI`).
+
+No asyncio here: :mod:`autopilot.daemon.loop` calls :meth:`Autopilot.cycle` on schedule, the
+drivers' tasks feed the estimator, the MAVLink link calls the request methods; all run on the
+one event-loop thread. Every exit path commands zero thrust (:meth:`cycle` on disarm, failsafe
+or exception; :meth:`shutdown` before the bus closes).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from autopilot.config import VehicleConfig
+from autopilot.control.common import ControlInput
+from autopilot.control.gains import GainSet
+from autopilot.control.modes import ControllerBank, Mode
+from autopilot.daemon.api import (
+    CommandResult,
+    EscTelemetry,
+    Event,
+    ProfileRequest,
+    SensorHealth,
+    Setpoint,
+    Severity,
+    Telemetry,
+)
+from autopilot.daemon.estimator import Estimator
+from autopilot.daemon.reference import ReferenceManager
+from autopilot.daemon.safety import Safety
+from autopilot.daemon.settings import Action, SafetyConfig
+from autopilot.errors import ConfigError
+
+log = logging.getLogger("autopilot")
+SENSORS = ("dvl", "gyro", "pressure")
+PROFILE_KINDS = ("step", "ramp", "sine", "stop")
+
+
+class Autopilot:
+    """``sensors``: {"dvl"|"gyro"|"pressure": driver or None}; ``thrusters``: the thruster driver
+    (``command``, ``zero``, ``poll``, ``fresh``, ``status``, ``bus_ok``, ``is_open``,
+    ``shutdown``) or None; ``clock``: callable giving the daemon's time (s)."""
+
+    def __init__(self, cfg: VehicleConfig, clock, sensors: dict, thrusters=None, cycle_log=None):
+        self.cfg = cfg
+        self.clock = clock
+        self.period = cfg.control.period
+        self.sensors = {k: sensors.get(k) for k in SENSORS}
+        self.thrusters = thrusters
+        self.cycle_log = cycle_log
+        self.safety_cfg: SafetyConfig = cfg.daemon.safety
+        self.gains: GainSet = cfg.control.gains
+        self.bank = ControllerBank(cfg.model, self.gains, cfg.control.bumpless_tau)
+        self.bank_state = self.bank.initial()
+        self.allocator = cfg.allocation.allocator()
+        self.reference = ReferenceManager(cfg.reference.filter())
+        self.estimator = Estimator(cfg.daemon.estimator)
+        self.safety = Safety()
+        self.requested_mode = Mode.ISMC
+        self.boot_time = clock()
+        self.params = None  # a ParamStore, attached by the app
+        self._pending_gains: GainSet | None = None
+        self._gains_error = self._check_gains(self.gains)
+        self._events: list[Event] = []
+        self._F_lost = None
+        self._last_t: float | None = None
+        self.cycles = 0
+        self.overruns = 0
+        self.consecutive_overruns = 0
+        self.exceptions = 0
+        self.compute_ms = 0.0
+        self.late_ms = 0.0
+        self.healthy = False
+        self._connect_listeners()
+        z = np.zeros(4)
+        self._snapshot = self._make_snapshot(self.boot_time, self.estimator.estimate(False, False, False),
+                                             z, z, z, np.zeros(8), False, {}, [])
+
+    def _connect_listeners(self) -> None:
+        from drivers.samples import GyroSample, PositionSample, PressureSample, VelocitySample
+
+        route = {VelocitySample: self.estimator.on_velocity, PositionSample: self.estimator.on_position,
+                 GyroSample: self.estimator.on_gyro, PressureSample: self.estimator.on_pressure}
+        for drv in self.sensors.values():
+            if drv is not None and hasattr(drv, "add_listener"):
+                drv.add_listener(lambda s, route=route: route[type(s)](s) if type(s) in route else None)
+
+    # ------------------------------------------------------------------------------ events
+    def event(self, severity: Severity, text: str) -> None:
+        ev = Event(self.clock(), severity, text[:200])
+        self._events.append(ev)
+        log.log(logging.WARNING if severity <= Severity.WARNING else logging.INFO, "%s", text)
+        if len(self._events) > 500:  # nobody drains (no GCS link): keep the newest
+            del self._events[:100]
+
+    def drain_events(self) -> list[Event]:
+        for ev in self.safety.drain():
+            self._events.append(ev)
+            log.warning("%s", ev.text)
+        out, self._events = self._events, []
+        return out
+
+    # ------------------------------------------------------------------------------ health
+    def freshness(self, now: float) -> dict[str, bool]:
+        out = {k: (d is not None and not d.is_stale(now)) for k, d in self.sensors.items()}
+        th = self.thrusters
+        if th is None:
+            out["thrusters"] = False
+        else:
+            ok = bool(th.is_open and th.bus_ok)
+            if ok and self.cfg.daemon.thrusters.status_required:
+                ok = all(th.fresh(now))
+            out["thrusters"] = ok
+        return out
+
+    def prearm_failures(self, now: float, fresh: dict[str, bool]) -> list[str]:
+        fails = [f"{k} not fresh" for k in self.safety_cfg.arm_requires_fresh if not fresh.get(k, False)]
+        if self.thrusters is None or not self.thrusters.is_open:
+            fails.append("CAN bus not open")
+        elif not self.thrusters.bus_ok:
+            fails.append("CAN bus error")
+        if "pressure" in self.safety_cfg.arm_requires_fresh and self.estimator.p_surface is None:
+            fails.append("surface pressure not zeroed yet")
+        if self._gains_error:
+            fails.append(f"gains invalid: {self._gains_error}")
+        return fails
+
+    def _check_gains(self, gains: GainSet) -> str:
+        """The sampled-loop check, run when gains change (not every cycle: it costs eigenvalues)."""
+        try:
+            self.cfg.control.validate_gains(gains)
+        except ConfigError as exc:
+            return str(exc)
+        return ""
+
+    def _update_failsafes(self, now: float, fresh: dict[str, bool], est) -> None:
+        sc, s = self.safety_cfg, self.safety
+        for name, sensor in (("dvl_stale", "dvl"), ("gyro_stale", "gyro"), ("pressure_stale", "pressure")):
+            if self.sensors[sensor] is not None:
+                s.set(now, name, not fresh[sensor], getattr(sc, name), f"no fresh {sensor} sample")
+        if self.thrusters is not None:
+            s.set(now, "thruster_fault", not fresh["thrusters"], sc.thruster_fault, self._thruster_reason(now))
+        s.set(now, "depth_exceeded", est.depth_valid and est.eta[2] > sc.depth_limit, sc.depth_exceeded,
+              f"depth {est.eta[2]:.1f} m beyond limit {sc.depth_limit:g} m")
+        s.set(now, "loop_fault", self.consecutive_overruns >= sc.disarm_on_overruns, sc.loop_fault,
+              f"{self.consecutive_overruns} consecutive overruns")
+
+    def _thruster_reason(self, now: float) -> str:
+        th = self.thrusters
+        if not th.is_open:
+            return "CAN bus closed"
+        if not th.bus_ok:
+            return "CAN bus error"
+        stale = [str(i + 1) for i, ok in enumerate(th.fresh(now)) if not ok]
+        return f"no ESC status from thruster(s) {','.join(stale)}" if stale else "thruster fault"
+
+    # ------------------------------------------------------------------------------ the cycle
+    def cycle(self, lateness: float = 0.0) -> None:
+        """One control cycle. ``lateness``: s by which this cycle started after its deadline.
+        Never raises: an exception commands zero thrust and raises the loop_fault failsafe."""
+        t0 = time.perf_counter()
+        now = self.clock()
+        try:
+            self._cycle(now)
+        except Exception as exc:  # the loop must survive anything; thrusters go to zero first
+            self.exceptions += 1
+            self._zero_thrust()
+            log.exception("control cycle failed")
+            self.safety.set(now, "loop_exception", True, Action.DISARM, f"exception in control cycle: {exc!r}")
+            self._snapshot = replace(self._snapshot, t=now, armed=False, mode=Mode.STANDBY,
+                                     failsafes=tuple(self.safety.active), thrusts=np.zeros(8), F=np.zeros(4))
+        self.cycles += 1
+        self.compute_ms = (time.perf_counter() - t0) * 1e3
+        self.late_ms = lateness * 1e3
+
+    def _cycle(self, now: float) -> None:
+        dt = self.period if self._last_t is None else min(max(now - self._last_t, 1e-3), 1.0)
+        self._last_t = now
+        if self._pending_gains is not None:  # a parameter change, applied at a cycle boundary
+            self.gains, self._pending_gains = self._pending_gains, None
+            self.bank.set_gains(self.gains)
+        th = self.thrusters
+        if th is not None:
+            th.poll()
+        fresh = self.freshness(now)
+        est = self.estimator.estimate(fresh["dvl"], fresh["gyro"], fresh["pressure"])
+        self._update_failsafes(now, fresh, est)
+        action = self.safety.action() if self.safety.armed else None
+        saturated = False
+        if not self.safety.armed or action is Action.DISARM:
+            if self.safety.armed:
+                self.safety.disarm(now, "failsafe")
+            self.reference.hold(est.eta)
+            self.bank_state = self.bank.switch(self.bank_state, Mode.STANDBY, None)
+            F = np.zeros(4)
+            eta_r, s = est.eta, np.zeros(4)
+        elif action is Action.SURFACE:
+            self.reference.hold(est.eta)
+            self.bank_state = self.bank.switch(self.bank_state, Mode.STANDBY, None)
+            F = np.array([0.0, 0.0, -self.safety_cfg.surface_thrust, 0.0])  # up is −z
+            eta_r, s = est.eta, np.zeros(4)
+        else:
+            if action is Action.HOLD or not est.horizontal_valid:
+                # hold depth and heading only: no horizontal error, no horizontal force
+                self.reference.target[:2] = est.eta[:2]
+                self.reference.state.eta_r[:2] = est.eta[:2]
+                self.reference.state.eta_r_dot[:2] = 0.0
+            eta_r, eta_r_dot, eta_r_ddot = self.reference.step(now, dt)
+            inp = ControlInput(est.eta, est.nu, eta_r, eta_r_dot, eta_r_ddot)
+            if self.bank_state.mode is not self.requested_mode:
+                self.bank_state = self.bank.switch(self.bank_state, self.requested_mode, inp)
+            F, self.bank_state = self.bank.step(self.bank_state, inp, dt, self._F_lost)
+            if action is Action.HOLD or not est.horizontal_valid:
+                F = F.copy()
+                F[:2] = 0.0
+            s = self.bank_state.s
+        res = self.allocator.allocate(F)
+        self._F_lost = res.F_lost
+        saturated = bool(res.saturated)
+        u = res.u
+        if th is not None:
+            th.command(u)
+        self._record(now, est, eta_r, s, F, u, saturated, fresh)
+
+    def _zero_thrust(self) -> None:
+        if self.thrusters is not None:
+            try:
+                self.thrusters.zero()
+            except Exception:  # the driver counts its own bus errors; nothing may escape here
+                log.exception("zero thrust failed")
+
+    def _record(self, now, est, eta_r, s, F, u, saturated, fresh) -> None:
+        prearm = self.prearm_failures(now, fresh) if not self.safety.armed else []
+        self._snapshot = self._make_snapshot(now, est, eta_r, s, F, u, saturated, fresh, prearm)
+        if self.cycle_log is not None:
+            ages = [d.age(now) if d is not None else float("inf") for d in self.sensors.values()]
+            self.cycle_log.write((now, int(self.bank_state.mode), int(self.safety.armed),
+                                  "|".join(self.safety.active), *est.eta, *est.nu, *eta_r, *s, *F, *u,
+                                  int(saturated), self.compute_ms, self.late_ms, self.overruns, *ages))
+
+    def _make_snapshot(self, now, est, eta_r, s, F, u, saturated, fresh, prearm) -> Telemetry:
+        health = {k: SensorHealth(self.sensors[k] is not None,
+                                  self.sensors[k] is not None and self.sensors[k].running,
+                                  bool(fresh.get(k, False))) for k in SENSORS}
+        th = self.thrusters
+        health["thrusters"] = SensorHealth(th is not None, th is not None and th.is_open,
+                                           bool(fresh.get("thrusters", False)))
+        escs: tuple = (None,) * 8
+        if th is not None:
+            ok = th.fresh(now)
+            escs = tuple(None if st is None else EscTelemetry(st.rpm, st.voltage, st.current, st.temperature_c,
+                                                               st.error_count, ok[i])
+                         for i, st in enumerate(th.status()))
+        mode = self.bank_state.mode if self.safety.armed else Mode.STANDBY
+        prof = self.reference.profile.kind if self.reference.profile is not None else ""
+        return Telemetry(
+            t=now, boot_time=self.boot_time, armed=self.safety.armed, mode=mode,
+            failsafes=tuple(self.safety.active), eta=est.eta, nu=est.nu, eta_r=np.asarray(eta_r, float),
+            s=np.asarray(s, float), F=np.asarray(F, float), thrusts=np.asarray(u, float), saturated=saturated,
+            depth=float(est.eta[2]) if est.depth_valid else float("nan"), pressure=est.pressure,
+            water_temperature=est.temperature, sensors=health, escs=escs, prearm_ok=not prearm,
+            prearm_failures=tuple(prearm), loop_compute_ms=self.compute_ms, loop_lateness_ms=self.late_ms,
+            overruns=self.overruns, cycles=self.cycles, profile=prof,
+            extra={"requested_mode": int(self.requested_mode), "exceptions": self.exceptions})
+
+    # ------------------------------------------------------------------------------ requests
+    def snapshot(self) -> Telemetry:
+        snap = self._snapshot
+        if snap.armed != self.safety.armed or snap.failsafes != tuple(self.safety.active):
+            # a request or failsafe between cycles: say so now, not at the next cycle
+            snap = replace(snap, armed=self.safety.armed, failsafes=tuple(self.safety.active),
+                           mode=snap.mode if self.safety.armed else Mode.STANDBY)
+        return snap
+
+    def request_arm(self, source: str) -> CommandResult:
+        now = self.clock()
+        fresh = self.freshness(now)
+        self.safety.set(now, "loop_exception", False, Action.DISARM, "")  # an explicit re-arm clears it
+        res = self.safety.arm(now, self.prearm_failures(now, fresh), source)
+        if res.accepted:
+            est = self.estimator.estimate(fresh["dvl"], fresh["gyro"], fresh["pressure"])
+            self.reference.hold(est.eta)
+            if self.requested_mode is Mode.STANDBY:
+                self.requested_mode = Mode.ISMC
+        return res
+
+    def request_disarm(self, source: str, force: bool = False) -> CommandResult:
+        res = self.safety.disarm(self.clock(), f"by {source}")
+        self._zero_thrust()
+        return res
+
+    def request_mode(self, mode: Mode, source: str) -> CommandResult:
+        mode = Mode(mode)
+        if mode is Mode.STANDBY:
+            self.requested_mode = Mode.STANDBY
+            return self.request_disarm(source)
+        old = self.requested_mode
+        self.requested_mode = mode
+        if old is not mode:
+            self.event(Severity.NOTICE, f"mode {old.name} → {mode.name} ({source})")
+        return CommandResult.ok()
+
+    def set_setpoint(self, sp: Setpoint, source: str) -> CommandResult:
+        vals = (sp.x, sp.y, sp.z, sp.yaw)
+        for name, v in zip("x y z yaw".split(), vals, strict=True):
+            if v is not None and not math.isfinite(v):
+                return CommandResult.refuse(f"setpoint {name} is not finite")
+        if sp.z is not None and not (-5.0 <= sp.z <= self.safety_cfg.depth_limit):
+            return CommandResult.refuse(f"setpoint depth {sp.z:g} m outside [-5, {self.safety_cfg.depth_limit:g}] m")
+        for name, v in (("x", sp.x), ("y", sp.y)):
+            if v is not None and abs(v) > 10_000:
+                return CommandResult.refuse(f"setpoint {name} {v:g} m too far from the origin")
+        yaw = None if sp.yaw is None else (sp.yaw + math.pi) % (2 * math.pi) - math.pi
+        self.reference.set_target((sp.x, sp.y, sp.z, yaw))
+        return CommandResult.ok()
+
+    def start_profile(self, req: ProfileRequest, source: str) -> CommandResult:
+        if req.kind not in PROFILE_KINDS:
+            return CommandResult.refuse(f"unknown profile {req.kind!r}; known: {', '.join(PROFILE_KINDS)}")
+        if not 0 <= req.axis <= 3:
+            return CommandResult.refuse(f"profile axis {req.axis} not in 0..3 (x, y, z, yaw)")
+        vals = (req.amplitude, req.rate, req.period, req.duration)
+        if not all(math.isfinite(v) for v in vals) or req.period <= 0 or req.duration < 0:
+            return CommandResult.refuse("profile parameters must be finite, period > 0, duration >= 0")
+        if req.kind != "stop" and not self.safety.armed:
+            return CommandResult.refuse("arm first", temporarily=True)
+        self.reference.start_profile(req, self.clock())
+        self.event(Severity.INFO, f"profile {req.kind} on axis {req.axis} started by {source}")
+        return CommandResult.ok()
+
+    def set_failsafe(self, name: str, active: bool, action: str, reason: str) -> None:
+        self.safety.set(self.clock(), name, active, Action(action), reason)
+
+    # called by the ParamStore after validation
+    def apply_gains(self, gains: GainSet) -> None:
+        self._pending_gains = gains
+        self._gains_error = self._check_gains(gains)
+        self.event(Severity.INFO, "new gains take effect at the next cycle")
+
+    def apply_safety(self, safety: SafetyConfig) -> None:
+        self.safety_cfg = safety
+
+    def shutdown(self) -> None:
+        """Disarm and command zero thrust, then close the bus (driver's shutdown sends zero first)."""
+        self.safety.disarm(self.clock(), "shutdown")
+        self._zero_thrust()
+        if self.thrusters is not None:
+            try:
+                self.thrusters.shutdown()
+            except Exception:
+                log.exception("thruster shutdown failed")

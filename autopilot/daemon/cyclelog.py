@@ -1,0 +1,117 @@
+"""The per-cycle record, written as CSV by a background thread so the loop never waits on disk.
+
+The loop calls :meth:`CycleLog.write` with a tuple of numbers (cheap: a bounded-queue put that
+never blocks; a full queue drops the row and counts it). The thread writes rows, flushes and
+fsyncs at least every ``flush_interval`` (≤ 1 s, so a power cut loses at most that), and rotates
+to a new file at ``rotate_bytes``, keeping ``keep`` files. Files open in pandas and spreadsheets.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import queue
+import threading
+import time
+from pathlib import Path
+
+COLUMNS = (
+    ["t", "mode", "armed", "failsafe"]
+    + [f"eta_{a}" for a in ("x", "y", "z", "psi")]
+    + [f"nu_{a}" for a in ("u", "v", "w", "r")]
+    + [f"eta_r_{a}" for a in ("x", "y", "z", "psi")]
+    + [f"s{i}" for i in range(1, 5)]
+    + [f"F_{a}" for a in ("u", "v", "w", "r")]
+    + [f"thrust{i}" for i in range(1, 9)]
+    + ["saturated", "compute_ms", "late_ms", "overruns", "age_dvl", "age_gyro", "age_pressure"]
+)
+
+
+class CycleLog:
+    def __init__(self, directory: str | Path, rotate_bytes: int = 50_000_000, keep: int = 20,
+                 flush_interval: float = 1.0, prefix: str = "cycles", maxsize: int = 1000):
+        self.dir = Path(directory)
+        self.rotate_bytes = rotate_bytes
+        self.keep = keep
+        self.flush_interval = flush_interval
+        self.prefix = prefix
+        self.q: queue.Queue = queue.Queue(maxsize=maxsize)
+        self.dropped = 0
+        self.rows = 0
+        self.errors = 0
+        self.files: list[Path] = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self._thread = threading.Thread(target=self._run, name="cycle-log", daemon=True)
+        self._thread.start()
+
+    def write(self, row) -> None:
+        """Queue one row (a sequence matching :data:`COLUMNS`); never blocks."""
+        try:
+            self.q.put_nowait(row)
+        except queue.Full:
+            self.dropped += 1
+
+    def close(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    # -- writer thread -----------------------------------------------------------------------
+    def _open(self):
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        n = 0
+        while True:
+            path = self.dir / f"{self.prefix}-{stamp}-{n:03d}.csv"
+            if not path.exists():
+                break
+            n += 1
+        f = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115 - closed by _run
+        w = csv.writer(f)
+        w.writerow(COLUMNS)
+        self.files.append(path)
+        while len(self.files) > self.keep:
+            old = self.files.pop(0)
+            try:
+                old.unlink()
+            except OSError:
+                self.errors += 1
+        return f, w
+
+    def _run(self) -> None:
+        try:
+            f, w = self._open()
+        except OSError:
+            self.errors += 1
+            return
+        last_flush = time.monotonic()
+        try:
+            while not (self._stop.is_set() and self.q.empty()):
+                try:
+                    row = self.q.get(timeout=min(0.2, self.flush_interval))
+                except queue.Empty:
+                    row = None
+                if row is not None:
+                    w.writerow([f"{x:.6g}" if isinstance(x, float) else x for x in row])
+                    self.rows += 1
+                now = time.monotonic()
+                if now - last_flush >= self.flush_interval:
+                    f.flush()
+                    os.fsync(f.fileno())
+                    last_flush = now
+                    if f.tell() >= self.rotate_bytes:
+                        f.close()
+                        f, w = self._open()
+        except OSError:
+            self.errors += 1
+        finally:
+            try:
+                f.flush()
+                os.fsync(f.fileno())
+                f.close()
+            except (OSError, ValueError):
+                self.errors += 1

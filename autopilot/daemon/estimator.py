@@ -1,0 +1,118 @@
+"""State estimate η, ν from the latest sensor samples (no filtering beyond what is stated).
+
+- Heading ψ: integrated from the fibre-optic gyro, every sample (rate × Δt between samples, or
+  the delta angle in delta-angle mode), from ``estimator.initial_heading``; an absolute heading
+  (NMEA HDT) replaces it when given. Yaw rate r from the gyro.
+- Body velocity u, v, w from the DVL (body frame); η̇ = J(ψ)ν (eq 4).
+- Horizontal position: the DVL's own position fix when it sends one (``position_local``) and
+  ``use_dvl_position``, dead-reckoned between fixes with η̇ = J(ψ)ν from every velocity sample.
+- Depth from pressure: (p − p_surface)/(ρ g), or the UNESCO formula; p_surface from the first
+  ``surface_samples`` samples at start-up (or ``surface_pressure``).
+
+Samples are pushed by the drivers' listeners (:meth:`on_velocity` …); :meth:`estimate` is called
+once per control cycle and returns the current (η, ν) with validity flags.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.daemon.settings import EstimatorConfig
+from drivers.pressure.depth import SurfaceZero, depth_hydrostatic, depth_unesco
+
+
+@dataclass(frozen=True)
+class Estimate:
+    eta: np.ndarray  # [x, y, z, ψ] (m, rad)
+    nu: np.ndarray  # [u, v, w, r] (m/s, rad/s)
+    horizontal_valid: bool
+    heading_valid: bool
+    depth_valid: bool
+    pressure: float  # Pa (nan if none)
+    temperature: float  # °C
+
+
+class Estimator:
+    def __init__(self, cfg: EstimatorConfig):
+        self.cfg = cfg
+        self.psi = float(cfg.initial_heading)
+        self.r = 0.0
+        self._t_gyro: float | None = None
+        self.u = self.v = self.w = 0.0
+        self.x = self.y = 0.0
+        self._t_vel: float | None = None
+        self.depth = float("nan")
+        self.pressure = float("nan")
+        self.temperature = float("nan")
+        self.zero = SurfaceZero(cfg.surface_samples)
+        if cfg.surface_pressure > 0:
+            self.p_surface: float | None = float(cfg.surface_pressure)
+        else:
+            self.p_surface = None
+        self.bad_samples = 0
+
+    # -- listeners (one call per sample, from the driver tasks) -----------------------------
+    def on_gyro(self, s) -> None:
+        if not s.valid:
+            self.bad_samples += 1
+            return
+        if math.isfinite(s.heading):
+            self.psi = float(s.heading)
+        elif math.isfinite(s.delta_angle):
+            self.psi += float(s.delta_angle)
+        elif math.isfinite(s.yaw_rate) and self._t_gyro is not None:
+            dt = s.t - self._t_gyro
+            if 0 < dt < 1.0:  # a gap longer than 1 s is not integrated (the sample is stale)
+                self.psi += 0.5 * (self.r + float(s.yaw_rate)) * dt  # trapezoid
+        if math.isfinite(s.yaw_rate):
+            self.r = float(s.yaw_rate)
+        self.psi = (self.psi + math.pi) % (2 * math.pi) - math.pi
+        self._t_gyro = s.t
+
+    def on_velocity(self, s) -> None:
+        if not s.valid or not all(map(math.isfinite, (s.vx, s.vy, s.vz))):
+            self.bad_samples += 1
+            return
+        if self._t_vel is not None:
+            dt = s.t - self._t_vel
+            if 0 < dt < 2.0:  # dead reckoning over the interval with the mean body velocity
+                u, v = 0.5 * (self.u + s.vx), 0.5 * (self.v + s.vy)
+                c, sn = math.cos(self.psi), math.sin(self.psi)
+                self.x += (c * u - sn * v) * dt
+                self.y += (sn * u + c * v) * dt
+        self.u, self.v, self.w = float(s.vx), float(s.vy), float(s.vz)
+        self._t_vel = s.t
+
+    def on_position(self, s) -> None:
+        if self.cfg.use_dvl_position and s.valid and math.isfinite(s.x) and math.isfinite(s.y):
+            self.x, self.y = float(s.x), float(s.y)
+
+    def on_pressure(self, s) -> None:
+        if not s.valid or not math.isfinite(s.pressure):
+            self.bad_samples += 1
+            return
+        self.pressure = float(s.pressure)
+        self.temperature = float(s.temperature)
+        if self.p_surface is None:
+            self.zero.add(self.pressure)
+            if self.zero.ready:
+                self.p_surface = float(self.zero.p_surface)
+            return
+        c = self.cfg
+        if c.depth_formula == "unesco":
+            self.depth = float(depth_unesco(self.pressure, c.latitude, self.p_surface))
+        else:
+            self.depth = float(depth_hydrostatic(self.pressure, self.p_surface, c.water_density, c.gravity))
+
+    # -- once per cycle ----------------------------------------------------------------------
+    def estimate(self, horizontal_fresh: bool, heading_fresh: bool, depth_fresh: bool) -> Estimate:
+        depth_ok = depth_fresh and math.isfinite(self.depth)
+        z = self.depth if math.isfinite(self.depth) else 0.0
+        u, v = (self.u, self.v) if horizontal_fresh else (0.0, 0.0)
+        w = self.w if horizontal_fresh else 0.0
+        r = self.r if heading_fresh else 0.0
+        return Estimate(np.array([self.x, self.y, z, self.psi]), np.array([u, v, w, r]),
+                        horizontal_fresh, heading_fresh, depth_ok, self.pressure, self.temperature)
