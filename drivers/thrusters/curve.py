@@ -191,7 +191,22 @@ class ThrustCurve:
 
     def raw(self, thrust_N: ArrayLike) -> int | np.ndarray:
         """Thrust, N → DroneCAN RawCommand value in -8191..8191."""
+        if isinstance(thrust_N, float | int):
+            return self._raw_scalar(float(thrust_N))
         return command_to_raw(self.command(thrust_N))
+
+    def _raw_scalar(self, F: float) -> int:
+        """:meth:`raw` for one Python float, with ``math`` (the daemon calls this 80 times a
+        second; numpy on scalars costs ~30 µs each). Same formula as :meth:`command`."""
+        if not math.isfinite(F) or abs(F) <= self.min_thrust_N:
+            return 0
+        F = min(max(F, -self.max_reverse_N), self.max_forward_N)
+        if F > 0:
+            mag = self.deadband + (1.0 - self.deadband) * (F / self.max_forward_N) ** (1.0 / self.exponent_forward)
+        else:
+            mag = self.deadband + (1.0 - self.deadband) * (-F / self.max_reverse_N) ** (1.0 / self.exponent_reverse)
+        u = min(mag, 1.0) if F > 0 else -min(mag, 1.0)
+        return int(round(u * RAW_MAX))
 
     def thrust_from_raw(self, raw: ArrayLike) -> float | np.ndarray:
         """DroneCAN RawCommand value → thrust, N."""

@@ -1,0 +1,141 @@
+"""One control cycle of the daemon, end to end: samples → estimate → controller → allocation →
+DroneCAN frames on a python-can bus → CSV log record.
+
+    python3 benchmarks/bench_loop.py [--cycles 10000] [--live-seconds 60]
+
+1. compute: ``Autopilot.cycle`` called back to back ``--cycles`` times (armed, ISMC, holding a
+   depth), perf_counter per cycle → p50, p99, max;
+2. live: the real asyncio Schedule at 10 Hz for ``--live-seconds`` with the sensor fakes fed
+   from a task → lateness p50/p99, CPU use (process time / wall time), resident memory.
+Targets (issue 3): compute p99 < 1 ms, lateness p99 < 2 ms, < 2 % of one core at 10 Hz,
+RSS < 60 MB. Figures go in the closing notes; nothing here is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import resource
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from autopilot.config import load_vehicle  # noqa: E402
+from autopilot.control.modes import Mode  # noqa: E402
+from autopilot.daemon.api import Setpoint  # noqa: E402
+from autopilot.daemon.clock import Clock, ManualClock  # noqa: E402
+from autopilot.daemon.core import Autopilot  # noqa: E402
+from autopilot.daemon.cyclelog import CycleLog  # noqa: E402
+from autopilot.daemon.loop import Schedule  # noqa: E402
+from drivers.thrusters.dronecan import DroneCanThrusters  # noqa: E402
+from sitl.esc_emulator import EscEmulator  # noqa: E402
+from tests.daemon.fakes import World  # noqa: E402
+
+
+def pct(xs, q):
+    return float(np.percentile(np.asarray(xs), q))
+
+
+def setup(clock, tmp):
+    v = load_vehicle(ROOT / "config" / "cyclops.yaml")
+    world = World(v)
+    th = DroneCanThrusters("bench", {"interface": "virtual", "channel": "bench", "status_timeout_s": 60.0}, clock)
+    th.open()
+    esc_bus = can.Bus(interface="virtual", channel="bench")
+    esc = EscEmulator(esc_bus)
+    log = CycleLog(tmp, flush_interval=1.0)
+    log.start()
+    ap = Autopilot(v, clock, world.sensors(), th, log)
+    return v, world, th, esc, esc_bus, log, ap
+
+
+def compute(n: int) -> None:
+    clock = ManualClock(0.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        v, world, th, esc, esc_bus, log, ap = setup(clock, tmp)
+        for _ in range(12):
+            world.emit()
+        esc.step(0.0)
+        ap.cycle()
+        ap.request_arm("bench")
+        ap.request_mode(Mode.ISMC, "bench")
+        ap.set_setpoint(Setpoint(z=1.0), "bench")
+        times = []
+        for k in range(n):
+            clock.t += 0.1
+            world.t = clock.t
+            world.emit()  # one sample per sensor per cycle (the listeners run too)
+            if k % 5 == 0:
+                esc.step(clock.t)
+            t0 = time.perf_counter()
+            ap.cycle()
+            times.append((time.perf_counter() - t0) * 1e3)
+        log.close()
+        th.shutdown()
+        esc_bus.shutdown()
+    print(f"compute over {n} cycles: p50 {pct(times, 50):.3f} ms, p99 {pct(times, 99):.3f} ms, "
+          f"max {max(times):.3f} ms (target p99 < 1 ms); armed={ap.safety.armed} frames={th.stats.frames_sent}")
+
+
+async def live(seconds: float) -> None:
+    clock = Clock()
+    with tempfile.TemporaryDirectory() as tmp:
+        v, world, th, esc, esc_bus, log, ap = setup(clock, tmp)
+        stop = asyncio.Event()
+
+        async def sensors():
+            while not stop.is_set():
+                world.t = clock.now()
+                world.emit()
+                esc.step(clock.now())
+                await asyncio.sleep(0.02)
+
+        feeder = asyncio.create_task(sensors())
+        await asyncio.sleep(0.5)
+        ap.request_arm("bench")
+        ap.set_setpoint(Setpoint(z=1.0), "bench")
+        sched = Schedule(clock, v.control.period)
+        lat = []
+        r0, c0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.process_time(), time.monotonic()
+
+        def cycle(late):
+            lat.append(late * 1e3)
+            ap.cycle(late)
+            if len(lat) >= seconds / v.control.period:
+                sched.stop()
+
+        await sched.run(cycle)
+        cpu, wall = time.process_time() - c0, time.monotonic() - w0
+        stop.set()
+        await feeder
+        log.close()
+        th.shutdown()
+        esc_bus.shutdown()
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"live 10 Hz for {wall:.0f} s ({len(lat)} cycles): lateness p50 {pct(lat, 50):.3f} ms, "
+          f"p99 {pct(lat, 99):.3f} ms, max {max(lat):.3f} ms (target p99 < 2 ms); overruns {sched.overruns}")
+    print(f"CPU {100 * cpu / wall:.2f} % of one core (loop + sensor feeder + ESC emulator; target < 2 %), "
+          f"max RSS {rss:.1f} MB (target < 60 MB; includes numpy, python-can, matplotlib not loaded)")
+    _ = r0, statistics
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cycles", type=int, default=10_000)
+    ap.add_argument("--live-seconds", type=float, default=60.0)
+    a = ap.parse_args()
+    compute(a.cycles)
+    if a.live_seconds > 0:
+        asyncio.run(live(a.live_seconds))
+
+
+if __name__ == "__main__":
+    main()
