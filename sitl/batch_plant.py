@@ -33,11 +33,12 @@ class BatchPlant:
         self.g = np.zeros((4, n))
         self.g[2] = b
         self._buf = {k: np.empty((8, n)) for k in ("k1", "k2", "k3", "k4", "xs")}
+        self._cor = np.array([[p.m_v], [-p.m_u]])
         self._tau = np.empty((4, n))
         self._tmp = np.empty((4, n))
 
-    def _f(self, X, F, c, s, out):
-        """ẋ into ``out`` for state X (8, N), body force F (4, N), cos ψ = c, sin ψ = s."""
+    def _f(self, X, F_minus_g, c, s, out):
+        """ẋ into ``out`` for state X (8, N), body force minus g(η) (4, N), cos ψ = c, sin ψ = s."""
         nu = X[4:]
         u, v, r = nu[0], nu[1], nu[3]
         np.multiply(c, u, out=out[0])
@@ -50,10 +51,9 @@ class BatchPlant:
         tmp *= self.kquad
         tmp += self.klin
         tmp *= nu
-        np.subtract(F, tmp, out=tau)
-        tau -= self.g
-        tau[0] += self.m_v * (v * r)
-        tau[1] -= self.m_u * (u * r)
+        np.subtract(F_minus_g, tmp, out=tau)
+        # C(ν)ν: rows surge and sway at once, [m_v v r, −m_u u r], then yaw (m_v − m_u) u v
+        tau[0:2] += self._cor * (nu[1::-1] * r)
         tau[3] -= self.dm * (u * v)
         np.multiply(tau, self.inv_m, out=out[4:])
         return out
@@ -68,6 +68,7 @@ class BatchPlant:
         b = self._buf
         k1, k2, k3, k4, xs = b["k1"], b["k2"], b["k3"], b["k4"], b["xs"]
         a = None if a_sin is None else np.asarray(a_sin, dtype=float).reshape(4, -1)
+        F = F - self.g  # the restoring force is constant: fold it into the held force once
         for i in range(n_sub):
             t = t0 + i * h
             if a is not None and np.any(a):
