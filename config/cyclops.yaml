@@ -72,3 +72,38 @@ control:
 reference:                # smoothing of new setpoints (critically damped prefilter)
   omega: [0.5, 0.5, 0.5, 0.5]       # rad/s
   max_rate: [0.3, 0.3, 0.2, 0.3]    # m/s, m/s, m/s, rad/s
+
+daemon:                   # the onboard daemon: drivers, estimator, failsafes, logs
+  sensors:
+    dvl:                  # Water Linked DVL-A50, TCP JSON protocol (factory address)
+      driver: waterlinked_json
+      options: {host: 192.168.194.95, port: 16171, timeout: 1.0}    # timeout s: stale after
+    gyro:                 # KVH DSP-1760 FOG on the CPU board's second UART, set up (=ROTFMT,RATE
+      driver: kvh_dsp1760 # =ROTUNITS,RAD =DR,100) to send the yaw rate in rad/s at 100 Hz
+      options: {url: /dev/ttyS1, baudrate: 921600, rotfmt: rate, rotunits: rad, rate_hz: 100.0,
+                axis: z, sign: 1.0, timeout: 0.2}
+    pressure:             # Keller Series 30 (absolute, bar) on an RS-485 USB adapter, polled
+      driver: keller
+      options: {url: /dev/ttyUSB0, baudrate: 9600, address: 1, rate_hz: 10.0,
+                pressure_offset: 0.0, timeout: 1.0}
+  estimator:
+    water_density: 1025.0 # kg/m³
+    depth_formula: hydrostatic
+    surface_samples: 10   # pressure samples averaged at start-up for p_surface
+  thrusters:              # eight thrusters behind DroneCAN ESCs on the CAN bus, 1 Mbit/s
+    driver: dronecan
+    options:
+      interface: socketcan
+      channel: can0
+      bitrate: 1000000    # bit/s
+      node_id: 10
+      esc_indices: [0, 1, 2, 3, 4, 5, 6, 7]   # thruster i of eqs (31)-(33) is ESC esc_indices[i]
+      # The paper's thrust range is ±50 N per thruster (Section 4, allocation.thrust_limit): the
+      # curve is scaled to it in both directions (the driver's default is a T200 at 16 V, whose
+      # reverse saturates at 39.9 N). Dead band and exponents stay the driver's T200-like ones.
+      curves: {max_forward_N: 50.0, max_reverse_N: 50.0}
+    status_required: true
+  log: {dir: /var/log/auv-autopilot}
+  state_dir: /var/lib/auv-autopilot
+  mavlink:                # to the topside computer on the tether, where QGroundControl listens
+    endpoints: [{kind: udpout, address: "192.168.2.1:14550", name: topside}]

@@ -200,7 +200,9 @@ class SitlSpec:
 
     ``surface``: the vehicle cannot rise above the free surface (z ≥ 0; the tank), else the
     water is unbounded as in the study. ``initial``: the initial pose [x, y, z, ψ] (m, rad);
-    None = ``reference.start``. ``truth_log_period``: truth-log row interval (s, simulated).
+    None = ``reference.start``. ``hold_until``: the vehicle is held still at its initial pose
+    until this simulated time (s; on the crane while the daemon starts). ``truth_log_period``:
+    truth-log row interval (s, simulated).
     The study's ``sensors`` section is not used by the plant process: its measurement
     imperfections are the ones below, on the real wire."""
 
@@ -210,6 +212,7 @@ class SitlSpec:
     escs: EscEmulation = field(default_factory=EscEmulation)
     surface: bool = False
     initial: tuple | None = None
+    hold_until: float = 0.0
     truth_log_period: float = 0.02
 
     def __post_init__(self):

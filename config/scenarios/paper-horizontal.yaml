@@ -1,0 +1,38 @@
+name: paper-horizontal
+description: "Section 5.1 through the full stack (one run per controller, as in the study), horizontal plane: ramps x_r = 0.1t m, y_r = 0.01t m, psi_r = 0 for 20 s"
+duration: 20.0
+period: 0.1
+substeps: 10
+reference: {kind: ramp, rate: [0.1, 0.01, 0.0, 0.0]}
+disturbance:               # Section 5.1 (body-frame forces, N)
+  sinusoid: {amplitude: [10.0, 10.0, 0.0, 0.0], frequency: 0.13}   # waves, surge and sway
+  constant: [1.0, 1.0, -5.0, 0.0]     # currents 1 N; 5 N buoyancy-like, upward (−z)
+  random: [10.0, 10.0, 10.0, 0.0]     # uniform ±10 N, held for one 100 ms sample
+# controller drag = true drag ± 20 % (Section 5.1): the plant has 1/0.8 of the controller's
+# value in surge and heave and 1/1.2 in sway and yaw
+drag_factor: [1.25, 0.8333, 1.25, 0.8333]
+buoyancy: 2.5              # N, the plant's own net buoyancy (Table 2 W)
+# The paper's Section 5.1 gains, as printed. The daemon flies its own config's gains (which
+# pass the sampled-loop check with the real sensor delay) unless these are pushed to it.
+gains:
+  pd:                      # not in the paper: ISMC's equivalent control without switching
+    k_x: [4.0, 4.0, 4.0, 0.5]
+    k_v: [4.0, 4.0, 4.0, 1.0]
+  smc:
+    lam: [4.0, 4.0, 4.0, 1.0]
+    k_sw: [5.0, 5.0, 5.0, 1.0]
+    omega: [0.5, 0.5, 0.5, 0.5]
+    switching: tanh
+  ismc:
+    k_p: [4.0, 4.0, 4.0, 1.0]
+    k_i: [4.0, 4.0, 4.0, 0.5]
+    k_d: [1.0, 1.0, 1.0, 1.0]
+    k_sw: [5.0, 5.0, 5.0, 0.5]
+    omega: [0.5, 0.5, 0.5, 0.5]
+    switching: tanh
+steady_state: [10.0, 20.0]
+axes: [surge, sway, yaw]
+seed: 1
+sitl:                      # real sensors on the wire instead of the study's ideal measurements
+  surface: false           # open water, as in the study (no free surface)
+  dvl: {bottom_depth: 30.0}

@@ -1,0 +1,130 @@
+# SITL copy of config/cyclops.yaml: the same vehicle, gains and daemon settings, flown against
+# the simulated plant (python -m sitl.plant_process, started by `auv-sitl run`). It differs from
+# cyclops.yaml ONLY in device paths/ports, the CAN interface/channel, the log and state
+# directories and the MAVLink endpoint (tests/sitl/test_configs.py checks that).
+#
+# Where the plant serves the hardware (loopback):
+#   DVL       Water Linked JSON on TCP 127.0.0.1:16171
+#   gyro      KVH DSP-1760 frames on TCP 127.0.0.1:16181, opened as pyserial socket://
+#   pressure  Keller Series 30 bus on TCP 127.0.0.1:16182, opened as pyserial socket://
+#   CAN       python-can slcan on the pty the plant links from /tmp/auv-sitl/slcan (a Lawicel
+#             adapter emulated by the plant: works without kernel CAN)
+# CAN override: the plant picks its side with --can or AUV_SITL_CAN = auto (default: vcan0 when
+# /sys/class/net/vcan0 exists, else slcan) | vcan0 | socketcan:IFACE | slcan[-pty][:PATH] |
+# slcan-tcp[:HOST:PORT] (slcan-tcp = channel socket://HOST:PORT; works, but python-can reads
+# socket:// one byte per recv and falls behind eight ESCs' status). The plant prints
+# "CAN: ..." and, in its READY line, the daemon's thruster options for that choice: when it is
+# not this file's (e.g. vcan0), give the daemon this file with those options merged in
+# (sitl.plant_process.apply_overrides; `auv-sitl run` does it), i.e. for vcan0:
+#   thrusters.options: {interface: socketcan, channel: vcan0}
+# With `--ports auto` the plant listens on free ports and reports them the same way.
+#
+# Cyclops hovering AUV (POSTECH), the vehicle of the ISMC paper. Units on every value.
+# Frame: η = [x, y, z, ψ] north-east-down (m, m, m, rad); ν = [u, v, w, r] body (m/s, rad/s).
+name: cyclops
+
+geometry:                 # Table 2
+  mass: 219.8             # kg, in air (underwater weight trimmed to 0 kg)
+  length: 1.477           # m
+  width: 0.868            # m
+  height: 0.920           # m
+
+model:
+  # Table 2: masses include hydrodynamic added mass.
+  m_u: 391.5              # kg, surge
+  m_v: 639.6              # kg, sway
+  m_w: 639.6              # kg, heave
+  # Not in the paper. Yaw inertia = rigid box + added inertia:
+  #   rigid  m (L² + W²)/12 = 219.8 (1.477² + 0.868²)/12            = 53.8 kg·m²
+  #   added  (m_v − m) L²/12 = 419.8 · 1.477²/12 (sway added mass spread
+  #          evenly along the hull, strip theory)                     = 76.3 kg·m²
+  I_r: 130.1              # kg·m²
+  k_u: 16.0               # N·s/m       Table 2
+  k_uu: 229.4             # N·s²/m²     Table 2
+  k_v: 131.8              # N·s/m       Table 2
+  k_vv: 328.3             # N·s²/m²     Table 2
+  k_w: 65.6               # N·s/m       Table 2
+  k_ww: 296.8             # N·s²/m²     Table 2
+  # Not in the paper. Yaw drag from sway cross-flow on strips of the hull: a strip at x moves
+  # sideways at r·x, so with the sway coefficients spread over the length L:
+  #   k_r   = k_v  L²/12 = 131.8 · 1.477²/12 = 24.0 N·m·s/rad
+  #   k_r|r| = k_v|v| L³/32 = 328.3 · 1.477³/32 = 33.1 N·m·s²/rad²
+  k_r: 24.0               # N·m·s/rad
+  k_rr: 33.1              # N·m·s²/rad²
+  buoyancy: 2.5           # N, net positive buoyancy (Table 2 W; the tank experiment's 2.5 N)
+
+allocation:               # eqs (31)-(33)
+  d_c: 0.580              # m, Table 2
+  theta_c_deg: 115.5      # deg, Table 2
+  weights: [1, 1, 1, 1, 1, 1, 1, 1]   # W = I (Section 3.3)
+  thrust_limit: 50.0      # N per thruster (Section 4)
+
+control:
+  period: 0.1             # s, T of Section 4
+  # Measurement delay assumed by the sampled-loop check. The tank experiment reports delay
+  # "in digital implementation and sensor"; one sample is what our DVL/FOG path costs.
+  delay_samples: 1
+  rho_max: 0.98           # required spectral radius of the linearised sampled loop
+  bumpless_tau: 1.0       # s, decay of the transfer offset at a mode switch
+  gains:
+    # The paper's Section 5.1 gains fail the sampled-loop check with one sample of delay
+    # (SMC ρ = 1.30, ISMC ρ = 1.32: a saturated ±50 N limit cycle). The linear gain of the
+    # switching term is k_sw/Ω; keeping k_sw (the disturbance bound) and widening the boundary
+    # layer of surge, sway and heave from Ω = 0.5 to Ω = 2.5 brings k_sw/Ω from 10 to 2 1/s:
+    # ρ = 0.84 (SMC), 0.87 (ISMC). Yaw passes as printed (ρ = 0.91, 0.95) and keeps Ω = 0.5.
+    # See docs/gains.md.
+    pd:                   # PD+NC = ISMC's equivalent control without switching
+      k_x: [4.0, 4.0, 4.0, 0.5]     # 1/s²  (= k_i/k_d)
+      k_v: [4.0, 4.0, 4.0, 1.0]     # 1/s   (= k_p/k_d)
+    smc:
+      lam: [4.0, 4.0, 4.0, 1.0]     # 1/s
+      k_sw: [5.0, 5.0, 5.0, 1.0]    # m/s², m/s², m/s², rad/s²
+      omega: [2.5, 2.5, 2.5, 0.5]   # m/s, m/s, m/s, rad/s (paper: 0.5; yaw passes as printed)
+      switching: tanh
+    ismc:
+      k_p: [4.0, 4.0, 4.0, 1.0]
+      k_i: [4.0, 4.0, 4.0, 0.5]
+      k_d: [1.0, 1.0, 1.0, 1.0]
+      k_sw: [5.0, 5.0, 5.0, 0.5]
+      omega: [2.5, 2.5, 2.5, 0.5]   # (paper: 0.5; yaw as printed)
+      s_limit: 3.0                  # anti-windup bound |s| ≤ 3Ω
+      switching: tanh
+
+reference:                # smoothing of new setpoints (critically damped prefilter)
+  omega: [0.5, 0.5, 0.5, 0.5]       # rad/s
+  max_rate: [0.3, 0.3, 0.2, 0.3]    # m/s, m/s, m/s, rad/s
+
+daemon:                   # the onboard daemon: drivers, estimator, failsafes, logs
+  sensors:
+    dvl:                  # Water Linked DVL-A50, TCP JSON protocol (factory address)
+      driver: waterlinked_json
+      options: {host: 127.0.0.1, port: 16171, timeout: 1.0}         # timeout s: stale after
+    gyro:                 # KVH DSP-1760 FOG on the CPU board's second UART, set up (=ROTFMT,RATE
+      driver: kvh_dsp1760 # =ROTUNITS,RAD =DR,100) to send the yaw rate in rad/s at 100 Hz
+      options: {url: "socket://127.0.0.1:16181", baudrate: 921600, rotfmt: rate, rotunits: rad, rate_hz: 100.0,
+                axis: z, sign: 1.0, timeout: 0.2}
+    pressure:             # Keller Series 30 (absolute, bar) on an RS-485 USB adapter, polled
+      driver: keller
+      options: {url: "socket://127.0.0.1:16182", baudrate: 9600, address: 1, rate_hz: 10.0,
+                pressure_offset: 0.0, timeout: 1.0}
+  estimator:
+    water_density: 1025.0 # kg/m³
+    depth_formula: hydrostatic
+    surface_samples: 10   # pressure samples averaged at start-up for p_surface
+  thrusters:              # eight thrusters behind DroneCAN ESCs on the CAN bus, 1 Mbit/s
+    driver: dronecan
+    options:
+      interface: slcan
+      channel: /tmp/auv-sitl/slcan
+      bitrate: 1000000    # bit/s
+      node_id: 10
+      esc_indices: [0, 1, 2, 3, 4, 5, 6, 7]   # thruster i of eqs (31)-(33) is ESC esc_indices[i]
+      # The paper's thrust range is ±50 N per thruster (Section 4, allocation.thrust_limit): the
+      # curve is scaled to it in both directions (the driver's default is a T200 at 16 V, whose
+      # reverse saturates at 39.9 N). Dead band and exponents stay the driver's T200-like ones.
+      curves: {max_forward_N: 50.0, max_reverse_N: 50.0}
+    status_required: true
+  log: {dir: /tmp/auv-sitl/log}
+  state_dir: /tmp/auv-sitl/state
+  mavlink:                # QGroundControl / MAVProxy on this machine listen on UDP 14550
+    endpoints: [{kind: udpout, address: "127.0.0.1:14550", name: topside}]
