@@ -1,0 +1,492 @@
+"""The MAVLink link: endpoints, streams, dispatch, failsafes, signing, tlog.
+
+Usage (on the daemon's event loop)::
+
+    link = Link(cfg.daemon.mavlink, vehicle, cfg.daemon.safety, clock, state_dir=cfg.daemon.state_dir)
+    await link.start()      # opens every endpoint; raises EndpointError / SigningError
+    ...
+    await link.aclose()     # persists the signing state, closes endpoints and the tlog
+
+The link runs its own tasks: a ticker every ``tick_period`` s (streams, STATUSTEXT of the
+vehicle's events, the GCS-loss and setpoint-loss failsafes, paced parameter lists, signing
+state persistence) and an input worker. Input is queued by the transports (bounded; overflow
+dropped and counted) and parsed by the worker within a time budget per loop iteration, so a
+flood of datagrams cannot starve the control loop. Nothing here blocks: disk work (tlog,
+signing state, a new key) runs in threads.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from autopilot.control.modes import Mode
+from autopilot.daemon.mavlink import commands, missions, paramproto
+from autopilot.daemon.mavlink import signing as sg
+from autopilot.daemon.mavlink import telemetry as tm
+from autopilot.daemon.mavlink.codec import Codec
+from autopilot.daemon.mavlink.dialect import mavlink as M
+from autopilot.daemon.mavlink.errors import SigningError
+from autopilot.daemon.mavlink.failsafe import GcsWatchdog, SetpointWatchdog
+from autopilot.daemon.mavlink.setpoints import SetpointRejected, parse_local_ned
+from autopilot.daemon.mavlink.settings import DEFAULT_RATES, MavlinkConfig
+from autopilot.daemon.mavlink.stats import LinkStats
+from autopilot.daemon.mavlink.tlog import TlogWriter
+from autopilot.daemon.mavlink.transport import make_transport
+from autopilot.daemon.params import atomic_write
+
+log = logging.getLogger(__name__)
+
+INPUT_QUEUE = 1024  # datagrams waiting to be parsed (all endpoints)
+WORK_BUDGET = 0.004  # s of parsing per loop iteration before yielding
+PARAMS_PER_TICK = 20
+STATUSTEXT_HOLDOFF = 1.0  # s between repeats of the same refusal text
+
+
+@dataclass(frozen=True)
+class Request:
+    """Where a message came from: the endpoint, the UDP address, its sender ids."""
+
+    ep: Endpoint
+    addr: object
+    sysid: int
+    compid: int
+    signed: bool
+
+    @property
+    def source(self) -> str:
+        return f"mavlink {self.ep.cfg.label} {self.sysid}/{self.compid}"
+
+
+class Endpoint:
+    """One configured endpoint: transport, its own pymavlink parser/packer, stats, rates."""
+
+    def __init__(self, index: int, cfg, link: Link):
+        self.index = index
+        self.cfg = cfg
+        self.link = link
+        self.stats = LinkStats()
+        self.codec = Codec(link.config.system_id, link.config.component_id, self.stats,
+                           datagram=cfg.kind != "serial")
+        self.transport = make_transport(cfg, self.stats, link._on_data, link.config.max_peers)
+        self.rates = {name: link.config.rate(name) for name in set(DEFAULT_RATES) | set(link.config.rates)}
+        self.rates["HEARTBEAT"] = 1.0
+        self.next_due: dict[str, float] = {}
+
+    @property
+    def trusted(self) -> bool:
+        return self.cfg.trusted
+
+    @property
+    def local_address(self):
+        return self.transport.local_address
+
+    def rate(self, name: str) -> float:
+        return self.rates.get(name, 0.0)
+
+    def set_rate(self, name: str, hz: float) -> None:
+        self.rates[name] = hz
+        self.next_due.pop(name, None)
+
+    def send(self, msg, addr=None) -> None:
+        try:
+            buf = self.codec.encode(msg)
+        except Exception:  # a bug in a builder must not kill the link
+            self.stats.handler_errors += 1
+            log.exception("cannot pack %s", msg.get_type())
+            return
+        self.transport.send(buf, addr)
+        self.link._tlog_write(buf)
+
+
+class Link:
+    """MAVLink 2 ground-station link over the configured endpoints.
+
+    Parameters
+    ----------
+    config : MavlinkConfig
+    vehicle : VehicleAPI
+        The only view of the vehicle (snapshot, requests, events, failsafes, params).
+    safety : SafetyConfig
+        gcs_timeout / gcs_lost / setpoint_timeout / setpoint_lost. When ``vehicle.params``
+        has a ``safety`` attribute (our :class:`~autopilot.daemon.params.ParamStore`), its
+        current value is used instead, so FS_* parameter changes apply at once.
+    clock : callable
+        Daemon time, s (failsafe timing). Streams are paced on the event loop's clock.
+    state_dir : str, optional
+        Signing key (default location) and replay-protection state; overridden by
+        ``config.state_dir`` when that is set.
+    tick_period : float
+        s between ticks of the link's own ticker task; ``autotick=False`` leaves calling
+        :meth:`tick` to the caller.
+    """
+
+    def __init__(self, config: MavlinkConfig, vehicle, safety, clock=time.monotonic, *,
+                 state_dir: str | None = None, tick_period: float = 0.02, autotick: bool = True):
+        self.config = config
+        self.vehicle = vehicle
+        self._safety = safety
+        self.clock = clock
+        sd = config.state_dir or state_dir
+        self.state_dir = Path(sd) if sd else None
+        self.tick_period = tick_period
+        self.autotick = autotick
+        self.endpoints = [Endpoint(i, c, self) for i, c in enumerate(config.endpoints)]
+        self.gcs = GcsWatchdog()
+        self.setpoints = SetpointWatchdog()
+        self._inq: collections.deque = collections.deque()
+        self._wake: asyncio.Event | None = None
+        self._tasks: list[asyncio.Task] = []
+        self._param_queue: collections.deque = collections.deque()
+        self._param_req: Request | None = None
+        self._text_last: dict[str, float] = {}
+        self._tlog: TlogWriter | None = TlogWriter(config.tlog) if config.tlog else None
+        key_path = config.signing.key_file or (str(self.state_dir / sg.DEFAULT_KEY_FILE) if self.state_dir else "")
+        self.key_path = Path(key_path) if key_path else None
+        self.signing = sg.SigningState(self.state_dir / sg.STATE_FILE if self.state_dir else None)
+        self.key: bytes | None = None
+        self._persisting = False
+        self._next_persist = 0.0
+        self._started = False
+        self._handlers = {
+            "HEARTBEAT": self._on_heartbeat,
+            "COMMAND_LONG": commands.handle_command,
+            "COMMAND_INT": commands.handle_command,
+            "SET_MODE": commands.handle_set_mode,
+            "PARAM_REQUEST_LIST": paramproto.request_list,
+            "PARAM_REQUEST_READ": paramproto.request_read,
+            "PARAM_SET": paramproto.param_set,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_setpoint,
+            "MISSION_REQUEST_LIST": missions.request_list,
+            "MISSION_CLEAR_ALL": missions.clear_all,
+            "MISSION_COUNT": missions.count,
+            "MISSION_ITEM_INT": missions.item,
+            "MISSION_ITEM": missions.item,
+            "MISSION_REQUEST_INT": missions.request_item,
+            "MISSION_REQUEST": missions.request_item,
+            "FILE_TRANSFER_PROTOCOL": missions.ftp,
+            "SETUP_SIGNING": self._on_setup_signing,
+        }
+
+    # ------------------------------------------------------------------ lifecycle
+    async def start(self) -> None:
+        """Load the signing key and state, open the tlog and every endpoint, start tasks.
+
+        Raises
+        ------
+        SigningError
+            The key file is unreadable or malformed, or signing is required without a key.
+        EndpointError
+            An endpoint cannot be opened (the ones already open are closed again).
+        """
+        loop = asyncio.get_running_loop()
+        self._wake = asyncio.Event()
+        await loop.run_in_executor(None, self.signing.load)
+        if self.key_path is not None and (self.config.signing.key_file or self.key_path.exists()):
+            self.key = await loop.run_in_executor(None, sg.read_key, self.key_path)
+        if self.config.signing.require_signing and self.key is None:
+            raise SigningError("signing.require_signing is set but there is no key (signing.key_file)")
+        self._apply_key(self.key)
+        if self._tlog is not None:
+            await loop.run_in_executor(None, self._tlog.start)
+        opened = []
+        try:
+            for ep in self.endpoints:
+                await ep.transport.open()
+                opened.append(ep)
+        except BaseException:
+            for ep in opened:
+                await ep.transport.aclose()
+            if self._tlog is not None:
+                await loop.run_in_executor(None, self._tlog.close)
+            raise
+        self._started = True
+        self._tasks.append(asyncio.create_task(self._worker(), name="mavlink-input"))
+        if self.autotick:
+            self._tasks.append(asyncio.create_task(self._ticker(), name="mavlink-tick"))
+        log.info("mavlink link up on %s", ", ".join(f"{e.cfg.label} {e.local_address}" for e in self.endpoints))
+
+    async def aclose(self) -> None:
+        """Stop tasks, persist the signing state, close endpoints and the tlog. Idempotent."""
+        if not self._started:
+            return
+        self._started = False
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            try:
+                await t
+            except (asyncio.CancelledError, Exception):
+                pass
+        self._tasks.clear()
+        loop = asyncio.get_running_loop()
+        await self._persist_signing(force=True)
+        for ep in self.endpoints:
+            await ep.transport.aclose()
+        if self._tlog is not None:
+            await loop.run_in_executor(None, self._tlog.close)
+
+    async def __aenter__(self) -> Link:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.aclose()
+
+    # ------------------------------------------------------------------ public helpers
+    @property
+    def safety(self):
+        return getattr(self.vehicle.params, "safety", None) or self._safety
+
+    def set_safety(self, safety) -> None:
+        """New SafetyConfig (when not read from the ParamStore)."""
+        self._safety = safety
+
+    def stats_total(self) -> LinkStats:
+        total = LinkStats()
+        for ep in self.endpoints:
+            total.add(ep.stats)
+        return total
+
+    def period(self, tel) -> float:
+        return float(tel.extra.get("period", 0.1)) if isinstance(tel.extra, dict) else 0.1
+
+    # ------------------------------------------------------------------ sending
+    def reply(self, req: Request, msg) -> None:
+        """Send to the one peer a request came from."""
+        req.ep.send(msg, req.addr)
+
+    def broadcast(self, msg) -> None:
+        for ep in self.endpoints:
+            ep.send(msg)
+
+    def statustext(self, severity: int, text: str, holdoff: bool = True) -> None:
+        """STATUSTEXT on every link; the same text at most once per second."""
+        now = time.monotonic()
+        if holdoff:
+            if now - self._text_last.get(text, -1e9) < STATUSTEXT_HOLDOFF:
+                return
+            if len(self._text_last) > 256:
+                self._text_last.clear()
+            self._text_last[text] = now
+        for m in tm.statustext(severity, text):
+            self.broadcast(m)
+
+    def queue_param_list(self, req: Request, n: int) -> None:
+        self._param_queue = collections.deque(i for i in range(n))
+        self._param_req = req
+
+    def _tlog_write(self, buf) -> None:
+        if self._tlog is not None:
+            self._tlog.write(buf)
+
+    # ------------------------------------------------------------------ input path
+    def _on_data(self, transport, data: bytes, addr) -> None:
+        if len(self._inq) >= INPUT_QUEUE:
+            transport.stats.dropped_in += 1
+            return
+        self._inq.append((transport, data, addr))
+        if self._wake is not None:
+            self._wake.set()
+
+    async def _worker(self) -> None:
+        by_transport = {id(ep.transport): ep for ep in self.endpoints}
+        while True:
+            await self._wake.wait()
+            self._wake.clear()
+            t0 = time.perf_counter()
+            while self._inq:
+                transport, data, addr = self._inq.popleft()
+                ep = by_transport.get(id(transport))
+                if ep is not None:
+                    self._process(ep, data, addr)
+                if time.perf_counter() - t0 > WORK_BUDGET:
+                    await asyncio.sleep(0)  # let timers and the control loop run
+                    t0 = time.perf_counter()
+
+    def _process(self, ep: Endpoint, data: bytes, addr) -> None:
+        before = ep.stats.signing_rejected
+        msgs = ep.codec.parse(data)
+        if ep.stats.signing_rejected != before:
+            self.statustext(M.MAV_SEVERITY_WARNING, "rejected a message without a valid signature")
+        for m in msgs:
+            self._tlog_write(m.get_msgbuf())
+            hdr = m.get_header()
+            if hdr.srcSystem == self.config.system_id and hdr.srcComponent == self.config.component_id:
+                continue  # our own packet looped back (serial echo, loop://)
+            ep.transport.note_peer(addr, time.monotonic())
+            fn = self._handlers.get(m.get_type())
+            if fn is None:
+                continue
+            if not self._for_us(m):
+                ep.stats.not_for_us += 1
+                continue
+            req = Request(ep, addr, hdr.srcSystem, hdr.srcComponent, bool(m.get_signed()))
+            try:
+                if getattr(fn, "__self__", None) is self:
+                    fn(req, m)
+                else:
+                    fn(self, req, m)
+            except Exception:
+                ep.stats.handler_errors += 1
+                log.exception("handling %s failed", m.get_type())
+
+    def _for_us(self, m) -> bool:
+        ts = getattr(m, "target_system", None)
+        if ts is not None and ts not in (0, self.config.system_id):
+            return False
+        tc = getattr(m, "target_component", None)
+        return tc is None or tc in (0, self.config.component_id)
+
+    # ------------------------------------------------------------------ handlers
+    def _on_heartbeat(self, req: Request, m) -> None:
+        if m.type == M.MAV_TYPE_GCS:
+            self.gcs.heartbeat(self.clock())
+
+    def _on_setpoint(self, req: Request, m) -> None:
+        try:
+            sp = parse_local_ned(m)
+        except SetpointRejected as exc:
+            req.ep.stats.rejected_setpoints += 1
+            self.statustext(M.MAV_SEVERITY_WARNING, str(exc))
+            return
+        res = self.vehicle.set_setpoint(sp, req.source)
+        if not res.accepted:
+            req.ep.stats.rejected_setpoints += 1
+            self.statustext(M.MAV_SEVERITY_WARNING, f"setpoint refused: {res.reason}")
+            return
+        self.setpoints.setpoint(self.clock(), self.safety.setpoint_timeout)
+
+    def _on_setup_signing(self, req: Request, m) -> None:
+        if not req.ep.trusted:
+            req.ep.stats.setup_signing_refused += 1
+            self.statustext(M.MAV_SEVERITY_WARNING, f"SETUP_SIGNING refused: {req.ep.cfg.label} is not a trusted link")
+            return
+        key = bytes(m.secret_key)
+        if len(key) != 32:
+            key = key.ljust(32, b"\0")[:32]
+        if key == bytes(32):
+            self._apply_key(None)
+            self.statustext(M.MAV_SEVERITY_NOTICE, "signing disabled by SETUP_SIGNING")
+            new = None
+        else:
+            self.signing.timestamp = max(self.signing.timestamp, int(m.initial_timestamp))
+            self._apply_key(key)
+            self.statustext(M.MAV_SEVERITY_NOTICE, "signing key set by SETUP_SIGNING")
+            new = key
+        if self.key_path is not None:
+            asyncio.get_running_loop().run_in_executor(None, self._store_key, new)
+
+    def _store_key(self, key: bytes | None) -> None:
+        try:
+            if key is None:
+                self.key_path.unlink(missing_ok=True)
+            else:
+                atomic_write(self.key_path, key.hex().encode() + b"\n")
+                self.key_path.chmod(0o600)
+        except OSError as exc:
+            log.error("cannot store signing key in %s: %s", self.key_path, exc)
+
+    def _apply_key(self, key: bytes | None) -> None:
+        self.key = key
+        allow = sg.allow_unsigned(self.config.signing.require_signing)
+        ts = max(self.signing.timestamp, sg.now_timestamp())
+        for ep in self.endpoints:
+            s = ep.codec.mav.signing
+            s.secret_key = key
+            s.sign_outgoing = key is not None
+            s.link_id = ep.index & 0xFF
+            s.allow_unsigned_callback = allow if key is not None else None
+            s.stream_timestamps = self.signing.streams  # shared: replay protection across links
+            s.timestamp = max(s.timestamp, ts)
+
+    # ------------------------------------------------------------------ periodic work
+    async def _ticker(self) -> None:
+        while True:
+            try:
+                self.tick(self.clock())
+            except Exception:
+                log.exception("mavlink tick failed")
+            await asyncio.sleep(self.tick_period)
+
+    def tick(self, now: float) -> None:
+        """Streams due, events → STATUSTEXT, failsafes, paced param list, signing persistence."""
+        mono = time.monotonic()
+        tel = None
+        built: dict[str, list] = {}
+        for ep in self.endpoints:
+            ep.transport.expire(mono)
+            for name, hz in ep.rates.items():
+                if hz <= 0:
+                    continue
+                due = ep.next_due.get(name)
+                if due is not None and mono < due:
+                    continue
+                period = 1.0 / hz
+                ep.next_due[name] = mono + period if due is None or mono - due > period else due + period
+                if name not in built:
+                    if tel is None:
+                        tel = self.vehicle.snapshot()
+                    msgs = tm.STREAMS[name](tel, self)
+                    built[name] = msgs if isinstance(msgs, list) else [msgs]
+                for m in built[name]:
+                    ep.send(m)
+        for ev in self.vehicle.drain_events()[:32]:
+            self.statustext(int(ev.severity), ev.text, holdoff=False)
+        self._failsafes(now, tel)
+        self._send_params()
+        self._signing_tick(mono)
+
+    def _failsafes(self, now: float, tel) -> None:
+        tel = tel or self.vehicle.snapshot()
+        sc = self.safety
+        tr = self.gcs.update(now, tel.armed, sc.gcs_timeout)
+        if tr is not None:
+            self.vehicle.set_failsafe(self.gcs.name, tr.active, str(sc.gcs_lost.value), tr.reason)
+        flying = tel.armed and tel.mode is not Mode.STANDBY
+        tr = self.setpoints.update(now, flying, sc.setpoint_timeout)
+        if tr is not None:
+            self.vehicle.set_failsafe(self.setpoints.name, tr.active, str(sc.setpoint_lost.value), tr.reason)
+
+    def _send_params(self) -> None:
+        if not self._param_queue:
+            return
+        store = self.vehicle.params
+        names = store.names()
+        for _ in range(PARAMS_PER_TICK):
+            if not self._param_queue:
+                break
+            i = self._param_queue.popleft()
+            if i < len(names):
+                self.reply(self._param_req, paramproto.value_msg(store, names[i]))
+
+    def _signing_tick(self, mono: float) -> None:
+        if self.key is None:
+            return
+        wall = sg.now_timestamp()
+        for ep in self.endpoints:  # keep our outgoing timestamp on the wall clock
+            s = ep.codec.mav.signing
+            s.timestamp = max(s.timestamp, wall)
+        if mono >= self._next_persist and not self._persisting:
+            self._next_persist = mono + self.config.signing.persist_interval
+            asyncio.get_running_loop().create_task(self._persist_signing())
+
+    async def _persist_signing(self, force: bool = False) -> None:
+        if self.signing.path is None or (self.key is None and not force):
+            return
+        self.signing.timestamp = max([self.signing.timestamp] + [ep.codec.mav.signing.timestamp
+                                                                  for ep in self.endpoints])
+        if not (force or self.signing.dirty()):
+            return
+        self._persisting = True
+        try:
+            data = self.signing.snapshot()
+            await asyncio.get_running_loop().run_in_executor(None, atomic_write, self.signing.path, data)
+        except OSError as exc:
+            log.error("cannot persist signing state %s: %s", self.signing.path, exc)
+        finally:
+            self._persisting = False

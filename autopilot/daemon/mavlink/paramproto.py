@@ -1,0 +1,72 @@
+"""Parameter protocol (v1): PARAM_REQUEST_LIST / READ / SET → PARAM_VALUE, PARAM_ERROR.
+
+All values are REAL32 (the one type QGC, MAVProxy and MAVSDK agree on). Unknown names get
+PARAM_ERROR DOES_NOT_EXIST. A refused set gets a STATUSTEXT with the reason, the old value in
+PARAM_VALUE, then PARAM_ERROR VALUE_OUT_OF_RANGE. Accepted values are broadcast on every link.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autopilot.daemon.mavlink.dialect import mavlink as M
+
+REAL32 = M.MAV_PARAM_TYPE_REAL32
+
+
+def _name(pid) -> str:
+    if isinstance(pid, bytes | bytearray):
+        pid = pid.decode("ascii", errors="replace")
+    return str(pid).rstrip("\x00").strip()
+
+
+def value_msg(store, name: str):
+    names = store.names()
+    return M.MAVLink_param_value_message(name.encode(), float(np.float32(store.get(name))), REAL32,
+                                         len(names), names.index(name))
+
+
+def error_msg(req, name: str, index: int, code: int):
+    return M.MAVLink_param_error_message(req.sysid, req.compid, name.encode()[:16], index, code)
+
+
+def request_list(link, req, msg) -> None:
+    n = len(link.vehicle.params.names())
+    link.queue_param_list(req, n)
+
+
+def request_read(link, req, msg) -> None:
+    store = link.vehicle.params
+    names = store.names()
+    idx = int(msg.param_index)
+    name = _name(msg.param_id)
+    if idx >= 0:
+        if idx >= len(names):
+            link.reply(req, error_msg(req, name, idx, M.MAV_PARAM_ERROR_DOES_NOT_EXIST))
+            return
+        name = names[idx]
+    elif name not in names:
+        link.reply(req, error_msg(req, name, -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST))
+        return
+    link.reply(req, value_msg(store, name))
+
+
+def param_set(link, req, msg) -> None:
+    store = link.vehicle.params
+    name = _name(msg.param_id)
+    names = store.names()
+    if name not in names:
+        link.reply(req, error_msg(req, name, -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST))
+        link.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {name}")
+        return
+    value = float(msg.param_value)
+    res = store.set(name, value) if math.isfinite(value) else None
+    if res is not None and res.accepted:
+        link.broadcast(value_msg(store, name))
+        return
+    reason = res.reason if res is not None else f"{name}: value is not finite"
+    link.statustext(M.MAV_SEVERITY_WARNING, f"param refused: {reason}")
+    link.reply(req, value_msg(store, name))
+    link.reply(req, error_msg(req, name, names.index(name), M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE))

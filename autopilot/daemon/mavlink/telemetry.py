@@ -1,0 +1,214 @@
+"""Telemetry messages built from a :class:`Telemetry` snapshot (pure functions, no I/O).
+
+Frames: η = [x, y, z, ψ] NED; ν = [u, v, w, r] body. NED velocity = R(ψ)·[u, v], w.
+SYS_STATUS sensor bits: DVL → VISION_POSITION (ArduSub reports its DVL as visual odometry),
+FOG → 3D_GYRO, pressure → ABSOLUTE_PRESSURE, thrusters → MOTOR_OUTPUTS, plus PREARM_CHECK
+(healthy = armable), AHRS (healthy = gyro healthy), GEOFENCE (the depth limit: unhealthy only
+while the depth_exceeded failsafe is active), and the control loops engaged in a flying mode.
+"""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.control.modes import Mode
+from autopilot.daemon.mavlink import modes as mm
+from autopilot.daemon.mavlink.dialect import mavlink as M
+
+SENSOR_BITS = {
+    "dvl": M.MAV_SYS_STATUS_SENSOR_VISION_POSITION,
+    "gyro": M.MAV_SYS_STATUS_SENSOR_3D_GYRO,
+    "pressure": M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+    "thrusters": M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS,
+}
+CONTROL_BITS = (M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+                | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL)
+EARTH_RADIUS = 6_378_137.0  # m, WGS-84 equatorial (flat-earth offset from the origin)
+
+CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | M.FIRMWARE_VERSION_TYPE_DEV  # 0.1.0 dev
+
+
+def boot_ms(tel) -> int:
+    return max(0, int((tel.t - tel.boot_time) * 1000)) & 0xFFFFFFFF
+
+
+def heartbeat(tel):
+    base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if tel.armed:
+        base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+    if tel.failsafes:
+        status = M.MAV_STATE_CRITICAL
+    elif tel.armed:
+        status = M.MAV_STATE_ACTIVE
+    else:
+        status = M.MAV_STATE_STANDBY
+    return M.MAVLink_heartbeat_message(M.MAV_TYPE_SUBMARINE, M.MAV_AUTOPILOT_GENERIC, base,
+                                       mm.custom_mode(tel.mode), status, 3)
+
+
+def sys_status(tel, errors_comm: int = 0, period: float = 0.1):
+    present = enabled = health = 0
+    for name, bit in SENSOR_BITS.items():
+        h = tel.sensors.get(name)
+        if h is None:
+            continue
+        present |= bit if h.present else 0
+        enabled |= bit if h.enabled else 0
+        health |= bit if h.healthy else 0
+    if "thrusters" in tel.failsafes or "thruster_fault" in tel.failsafes:
+        health &= ~SENSOR_BITS["thrusters"]
+    gyro = tel.sensors.get("gyro")
+    present |= M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK | M.MAV_SYS_STATUS_GEOFENCE
+    enabled |= M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK | M.MAV_SYS_STATUS_GEOFENCE
+    if gyro is not None and gyro.healthy:
+        health |= M.MAV_SYS_STATUS_AHRS
+    if tel.prearm_ok:
+        health |= M.MAV_SYS_STATUS_PREARM_CHECK
+    if not any("depth" in f for f in tel.failsafes):
+        health |= M.MAV_SYS_STATUS_GEOFENCE
+    present |= CONTROL_BITS
+    if tel.armed and tel.mode is not Mode.STANDBY:
+        enabled |= CONTROL_BITS
+        health |= CONTROL_BITS
+    load = int(min(1000, max(0, tel.loop_compute_ms / (period * 1000.0) * 1000)))
+    return M.MAVLink_sys_status_message(present, enabled, health, load, 0xFFFF, -1, -1, 0,
+                                        min(errors_comm, 0xFFFF), min(tel.overruns, 0xFFFF), 0, 0, 0,
+                                        0, 0, 0)
+
+
+def _ned_velocity(tel):
+    psi = float(tel.eta[3])
+    u, v, w = float(tel.nu[0]), float(tel.nu[1]), float(tel.nu[2])
+    c, s = math.cos(psi), math.sin(psi)
+    return c * u - s * v, s * u + c * v, w
+
+
+def _wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def attitude(tel):
+    return M.MAVLink_attitude_message(boot_ms(tel), 0.0, 0.0, _wrap_pi(float(tel.eta[3])), 0.0, 0.0,
+                                      float(tel.nu[3]))
+
+
+def local_position_ned(tel):
+    vx, vy, vz = _ned_velocity(tel)
+    return M.MAVLink_local_position_ned_message(boot_ms(tel), float(tel.eta[0]), float(tel.eta[1]),
+                                                float(tel.eta[2]), vx, vy, vz)
+
+
+def latlon(cfg, north: float, east: float) -> tuple[int, int]:
+    """degE7 of a local NED offset from the configured origin (flat earth)."""
+    lat = cfg.origin_lat + math.degrees(north / EARTH_RADIUS)
+    lon = cfg.origin_lon + math.degrees(east / (EARTH_RADIUS * max(1e-6, math.cos(math.radians(cfg.origin_lat)))))
+    return int(round(lat * 1e7)), int(round(lon * 1e7))
+
+
+def _i16(x: float) -> int:
+    return int(max(-32768, min(32767, round(x))))
+
+
+def global_position_int(tel, cfg):
+    lat, lon = latlon(cfg, float(tel.eta[0]), float(tel.eta[1]))
+    vx, vy, vz = _ned_velocity(tel)
+    hdg = int(round(math.degrees(float(tel.eta[3])) * 100)) % 36000
+    alt = int(round((cfg.origin_alt - float(tel.depth)) * 1000))
+    return M.MAVLink_global_position_int_message(boot_ms(tel), lat, lon, alt, int(round(-float(tel.depth) * 1000)),
+                                                 _i16(vx * 100), _i16(vy * 100), _i16(vz * 100), hdg)
+
+
+def scaled_pressure(tel):
+    return M.MAVLink_scaled_pressure_message(boot_ms(tel), float(tel.pressure) / 100.0, 0.0,
+                                             _i16(float(tel.water_temperature) * 100), 0)
+
+
+def servo_output_raw(tel, full_scale: float):
+    pwm = [int(max(1100, min(1900, round(1500 + 400 * float(u) / full_scale)))) for u in tel.thrusts[:8]]
+    pwm += [0] * (8 - len(pwm))
+    return M.MAVLink_servo_output_raw_message(boot_ms(tel) * 1000, 0, *pwm)
+
+
+def actuator_output_status(tel):
+    n = min(8, len(tel.thrusts))
+    act = [float(u) for u in tel.thrusts[:n]] + [0.0] * (32 - n)
+    return M.MAVLink_actuator_output_status_message(boot_ms(tel) * 1000, (1 << n) - 1, act)
+
+
+def named_values(tel) -> list:
+    """s1..s4 (sliding variables), loop_ms (compute), late_ms (lateness), overruns."""
+    t = boot_ms(tel)
+    out = [M.MAVLink_named_value_float_message(t, f"s{i + 1}".encode(), float(tel.s[i]))
+           for i in range(min(4, len(tel.s)))]
+    out.append(M.MAVLink_named_value_float_message(t, b"loop_ms", float(tel.loop_compute_ms)))
+    out.append(M.MAVLink_named_value_float_message(t, b"late_ms", float(tel.loop_lateness_ms)))
+    out.append(M.MAVLink_named_value_float_message(t, b"overruns", float(tel.overruns)))
+    return out
+
+
+def current_mode(tel):
+    cm = mm.custom_mode(tel.mode)
+    return M.MAVLink_current_mode_message(M.MAV_STANDARD_MODE_NON_STANDARD, cm, cm)
+
+
+def available_modes(index: int = 0) -> list:
+    """AVAILABLE_MODES for mode ``index`` (1-based), or all when 0."""
+    modes = list(mm.CUSTOM_MODES.items())
+    out = []
+    for i, (mode, cm) in enumerate(modes, start=1):
+        if index in (0, i):
+            out.append(M.MAVLink_available_modes_message(len(modes), i, M.MAV_STANDARD_MODE_NON_STANDARD, cm,
+                                                         0, mode.name.encode()))
+    return out
+
+
+def home_position(tel, cfg):
+    lat, lon = latlon(cfg, 0.0, 0.0)
+    usec = int(max(0.0, tel.t - tel.boot_time) * 1e6)
+    return M.MAVLink_home_position_message(lat, lon, int(round(cfg.origin_alt * 1000)), 0.0, 0.0, 0.0,
+                                           [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, usec)
+
+
+def autopilot_version(system_id: int, component_id: int):
+    uid = (system_id << 8) | component_id
+    return M.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+                                               0, 0, uid, [0] * 18)
+
+
+def statustext(severity: int, text: str) -> list:
+    """STATUSTEXT chunks (MAVLink 2: 50 chars each, ``id`` > 0 links the chunks)."""
+    raw = text.encode("utf-8", errors="replace")[:50 * 20]
+    if len(raw) <= 50:
+        return [M.MAVLink_statustext_message(int(severity), raw, 0, 0)]
+    statustext.counter = (getattr(statustext, "counter", 0) % 65535) + 1
+    chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)]
+    return [M.MAVLink_statustext_message(int(severity), c, statustext.counter, k) for k, c in enumerate(chunks)]
+
+
+#: Stream name → builder(tel, link) returning a message or a list of messages.
+STREAMS = {
+    "SYS_STATUS": lambda tel, link: sys_status(tel, link.stats_total().malformed, link.period(tel)),
+    "ATTITUDE": lambda tel, link: attitude(tel),
+    "LOCAL_POSITION_NED": lambda tel, link: local_position_ned(tel),
+    "GLOBAL_POSITION_INT": lambda tel, link: global_position_int(tel, link.config),
+    "SCALED_PRESSURE": lambda tel, link: scaled_pressure(tel),
+    "SERVO_OUTPUT_RAW": lambda tel, link: servo_output_raw(tel, link.config.thrust_full_scale),
+    "ACTUATOR_OUTPUT_STATUS": lambda tel, link: actuator_output_status(tel),
+    "NAMED_VALUE_FLOAT": lambda tel, link: named_values(tel),
+    "CURRENT_MODE": lambda tel, link: current_mode(tel),
+    "HEARTBEAT": lambda tel, link: heartbeat(tel),
+}
+
+#: Messages MAV_CMD_REQUEST_MESSAGE can ask for (id → builder(tel, link, param2)).
+REQUESTABLE = {
+    M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda tel, link, p2: autopilot_version(link.config.system_id,
+                                                                                 link.config.component_id),
+    M.MAVLINK_MSG_ID_HOME_POSITION: lambda tel, link, p2: home_position(tel, link.config),
+    M.MAVLINK_MSG_ID_AVAILABLE_MODES: lambda tel, link, p2: available_modes(int(p2)),
+}
+for _name, _build in STREAMS.items():
+    REQUESTABLE[getattr(M, f"MAVLINK_MSG_ID_{_name}")] = (lambda b: lambda tel, link, p2: b(tel, link))(_build)

@@ -1,0 +1,75 @@
+"""Telemetry log (.tlog): every packet sent and received, each preceded by its wall-clock time
+as a big-endian uint64 of microseconds since the Unix epoch (what pymavlink's mavlogdump.py and
+MAVExplorer read). Written by a background thread from a bounded queue: the event loop never
+touches the disk, and when the disk falls behind packets are dropped and counted."""
+
+from __future__ import annotations
+
+import logging
+import queue
+import struct
+import threading
+import time
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+class TlogWriter:
+    """Append packets to ``path`` (created with its directory)."""
+
+    def __init__(self, path: str | Path, maxsize: int = 10_000, flush_interval: float = 1.0):
+        self.path = Path(path)
+        self._q: queue.Queue = queue.Queue(maxsize=maxsize)
+        self.flush_interval = flush_interval
+        self.dropped = 0
+        self.written = 0
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        f = open(self.path, "ab")  # noqa: SIM115 (owned by the thread)
+        self._thread = threading.Thread(target=self._run, args=(f,), name="tlog", daemon=True)
+        self._thread.start()
+
+    def write(self, packet: bytes, t: float | None = None) -> None:
+        """Queue one packet (never blocks)."""
+        if self._thread is None:
+            return
+        try:
+            self._q.put_nowait((time.time() if t is None else t, bytes(packet)))
+        except queue.Full:
+            self.dropped += 1
+
+    def _run(self, f) -> None:
+        last_flush = time.monotonic()
+        with f:
+            while True:
+                try:
+                    item = self._q.get(timeout=self.flush_interval)
+                except queue.Empty:
+                    item = ()
+                if item is None:
+                    break
+                if item:
+                    t, pkt = item
+                    try:
+                        f.write(struct.pack(">Q", int(t * 1e6)) + pkt)
+                        self.written += 1
+                    except OSError as exc:
+                        self.dropped += 1
+                        log.error("tlog %s: %s", self.path, exc)
+                if time.monotonic() - last_flush >= self.flush_interval:
+                    try:
+                        f.flush()
+                    except OSError:
+                        pass
+                    last_flush = time.monotonic()
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Write what is queued, close the file (blocking: run it in an executor)."""
+        if self._thread is None:
+            return
+        self._q.put(None)
+        self._thread.join(timeout)
+        self._thread = None

@@ -1,0 +1,205 @@
+"""Byte transports of the link: UDP (asyncio datagram protocol) and serial (pyserial threads).
+
+A transport only moves bytes: it hands every datagram / serial read to ``on_data(endpoint,
+data, addr)`` (which must be cheap: the link queues it) and sends what it is given, dropping
+(and counting) when its buffer is full rather than blocking or growing without bound.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import queue
+import threading
+
+from autopilot.daemon.mavlink.errors import EndpointError
+from autopilot.daemon.mavlink.settings import EndpointConfig, split_host_port
+from autopilot.daemon.mavlink.stats import LinkStats
+
+log = logging.getLogger(__name__)
+
+WRITE_BUFFER_LIMIT = 64 * 1024  # bytes queued in a transport before we drop
+PEER_TIMEOUT = 30.0  # s without valid MAVLink before a udpin peer is forgotten
+
+
+class UdpTransport(asyncio.DatagramProtocol):
+    """``udpin``: bound to ``address``, replies go to the peers that sent valid MAVLink.
+    ``udpout``: connected to ``address``, so only its replies are received."""
+
+    def __init__(self, cfg: EndpointConfig, stats: LinkStats, on_data, max_peers: int = 8):
+        self.cfg = cfg
+        self.stats = stats
+        self.on_data = on_data
+        self.max_peers = max_peers
+        self.transport: asyncio.DatagramTransport | None = None
+        self.peers: dict[tuple, float] = {}  # addr → last time valid MAVLink came from it
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        host, port = split_host_port(self.cfg.address)
+        try:
+            if self.cfg.kind == "udpin":
+                await loop.create_datagram_endpoint(lambda: self, local_addr=(host, port))
+            else:
+                await loop.create_datagram_endpoint(lambda: self, remote_addr=(host, port))
+        except OSError as exc:
+            raise EndpointError(f"{self.cfg.label}: cannot open: {exc.strerror or exc}") from exc
+
+    @property
+    def local_address(self) -> tuple:
+        return self.transport.get_extra_info("sockname") if self.transport else ()
+
+    # asyncio callbacks
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.stats.datagrams += 1
+        self.on_data(self, data, addr)
+
+    def error_received(self, exc) -> None:  # e.g. ICMP port unreachable on udpout
+        log.debug("%s: %s", self.cfg.label, exc)
+
+    def connection_lost(self, exc) -> None:
+        self.transport = None
+
+    # link side
+    def note_peer(self, addr, now: float) -> None:
+        """Remember ``addr`` (it sent valid MAVLink) as a destination of telemetry."""
+        if self.cfg.kind != "udpin" or addr is None:
+            return
+        if addr not in self.peers and len(self.peers) >= self.max_peers:
+            self.expire(now)
+            if len(self.peers) >= self.max_peers:
+                self.stats.peers_refused += 1
+                return
+        self.peers[addr] = now
+
+    def expire(self, now: float) -> None:
+        for a in [a for a, t in self.peers.items() if now - t > PEER_TIMEOUT]:
+            del self.peers[a]
+
+    def send(self, data: bytes, addr=None) -> None:
+        """Send to ``addr``, or to every peer (udpin) / the remote (udpout)."""
+        tr = self.transport
+        if tr is None:
+            return
+        if tr.get_write_buffer_size() > WRITE_BUFFER_LIMIT:
+            self.stats.dropped_out += 1
+            return
+        try:
+            if self.cfg.kind == "udpout":
+                tr.sendto(data)
+            elif addr is not None:
+                tr.sendto(data, addr)
+            else:
+                for a in self.peers:
+                    tr.sendto(data, a)
+        except OSError as exc:
+            self.stats.dropped_out += 1
+            log.debug("%s: send failed: %s", self.cfg.label, exc)
+
+    async def aclose(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+            self.transport = None
+
+
+class SerialTransport:
+    """A serial port or pyserial URL (tether modem). One reader and one writer thread; the
+    loop only sees ``call_soon_threadsafe`` hand-offs and a bounded write queue."""
+
+    peers: dict = {}
+
+    def __init__(self, cfg: EndpointConfig, stats: LinkStats, on_data, max_peers: int = 1):
+        self.cfg = cfg
+        self.stats = stats
+        self.on_data = on_data
+        self.ser = None
+        self._wq: queue.Queue = queue.Queue(maxsize=256)
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+
+    @property
+    def local_address(self) -> tuple:
+        return (self.cfg.address,)
+
+    async def open(self) -> None:
+        import serial  # pyserial: only the serial endpoint needs it
+
+        loop = asyncio.get_running_loop()
+        try:
+            self.ser = await loop.run_in_executor(
+                None, lambda: serial.serial_for_url(self.cfg.address, baudrate=self.cfg.baud, timeout=0.1,
+                                                    write_timeout=1.0))
+        except (OSError, ValueError, serial.SerialException) as exc:
+            raise EndpointError(f"{self.cfg.label}: cannot open: {exc}") from exc
+        self._threads = [threading.Thread(target=self._reader, args=(loop,), daemon=True,
+                                          name=f"mav-rx-{self.cfg.address}"),
+                         threading.Thread(target=self._writer, daemon=True, name=f"mav-tx-{self.cfg.address}")]
+        for t in self._threads:
+            t.start()
+
+    def _reader(self, loop) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self.ser.read(max(1, min(4096, self.ser.in_waiting)))
+            except Exception as exc:  # port gone, closed under us
+                if not self._stop.is_set():
+                    log.warning("%s: read failed: %s", self.cfg.label, exc)
+                    self._stop.wait(1.0)
+                continue
+            if data:
+                try:
+                    loop.call_soon_threadsafe(self._deliver, data)
+                except RuntimeError:  # loop closed
+                    return
+
+    def _deliver(self, data: bytes) -> None:
+        self.stats.datagrams += 1
+        self.on_data(self, data, None)
+
+    def _writer(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self._wq.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if data is None:
+                return
+            try:
+                self.ser.write(data)
+            except Exception as exc:
+                self.stats.dropped_out += 1
+                log.debug("%s: write failed: %s", self.cfg.label, exc)
+
+    def note_peer(self, addr, now: float) -> None:
+        pass
+
+    def expire(self, now: float) -> None:
+        pass
+
+    def send(self, data: bytes, addr=None) -> None:
+        try:
+            self._wq.put_nowait(data)
+        except queue.Full:
+            self.stats.dropped_out += 1
+
+    async def aclose(self) -> None:
+        self._stop.set()
+        try:
+            self._wq.put_nowait(None)
+        except queue.Full:
+            pass
+        loop = asyncio.get_running_loop()
+        for t in self._threads:
+            await loop.run_in_executor(None, t.join, 2.0)
+        if self.ser is not None:
+            await loop.run_in_executor(None, self.ser.close)
+            self.ser = None
+
+
+def make_transport(cfg: EndpointConfig, stats: LinkStats, on_data, max_peers: int):
+    if cfg.kind == "serial":
+        return SerialTransport(cfg, stats, on_data, max_peers)
+    return UdpTransport(cfg, stats, on_data, max_peers)
