@@ -54,6 +54,8 @@ def request_read(link, req, msg) -> None:
 
 
 def param_set(link, req, msg) -> None:
+    """Set, then PARAM_VALUE (new value, to every link) or PARAM_VALUE (old value) +
+    PARAM_ERROR + STATUSTEXT (the reason) to the sender."""
     store = link.vehicle.params
     name = _name(msg.param_id)
     names = store.names()
@@ -67,6 +69,6 @@ def param_set(link, req, msg) -> None:
         link.broadcast(value_msg(store, name))
         return
     reason = res.reason if res is not None else f"{name}: value is not finite"
-    link.statustext(M.MAV_SEVERITY_WARNING, f"param refused: {reason}")
     link.reply(req, value_msg(store, name))
     link.reply(req, error_msg(req, name, names.index(name), M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE))
+    link.statustext(M.MAV_SEVERITY_WARNING, f"param refused: {reason}")
