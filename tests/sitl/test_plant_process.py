@@ -1,0 +1,202 @@
+"""The plant process as a subprocess, read and commanded through the REAL drivers built from
+config/sitl.yaml's options (with the plant's free ports): rates and values in simulated time,
+heave thrust moves the truth down, bad frames are survived, faults come at their times,
+speedup 10."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+
+import numpy as np
+from plant_harness import SITL_YAML, write_scenario
+
+from autopilot.config import load_vehicle
+from drivers import registry
+from drivers.samples import GyroSample, PositionSample, PressureSample, VelocitySample
+from drivers.thrusters.dronecan import DroneCanThrusters
+from sitl.plant_process import read_truth_log
+
+P_ATM = 101325.0
+
+
+class Rig:
+    """The three sensor drivers and the thruster driver on the plant, all on its clock; every
+    sample is kept with its (simulated) receive time."""
+
+    def __init__(self, plant) -> None:
+        self.plant = plant
+        self.clock = plant.clock()
+        self.sensors = {k: registry.create(k, plant.driver_name(k), plant.options(k), self.clock)
+                        for k in ("dvl", "gyro", "pressure")}
+        self.thr = DroneCanThrusters("thr", plant.options("thrusters"), clock=self.clock)
+        self.samples: dict[type, list] = {VelocitySample: [], PositionSample: [], GyroSample: [],
+                                          PressureSample: []}
+        self.thrusts = [0.0] * 8
+        self.fresh_log: list[tuple[float, tuple[bool, ...]]] = []
+        self._tasks: list[asyncio.Task] = []
+
+    async def __aenter__(self) -> Rig:
+        for drv in self.sensors.values():
+            orig = drv._publish
+
+            def publish(samples, orig=orig):
+                for s in samples:
+                    self.samples[type(s)].append(s)
+                orig(samples)
+
+            drv._publish = publish
+            await drv.start()
+        self.thr.open()
+        self._tasks.append(asyncio.create_task(self._thruster_loop()))
+        return self
+
+    async def _thruster_loop(self) -> None:
+        while True:  # the daemon's cycle: command and poll every 100 ms of simulated time
+            self.thr.command(self.thrusts)
+            self.thr.poll()
+            self.fresh_log.append((self.clock.now(), self.thr.fresh()))
+            await asyncio.sleep(0.1 / self.clock.speedup)
+
+    async def __aexit__(self, *exc) -> None:
+        for t in self._tasks:
+            t.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await t
+        self.thr.shutdown()
+        for drv in self.sensors.values():
+            await drv.aclose()
+
+    async def until(self, t_sim: float) -> None:
+        """Wait until simulated time ``t_sim`` (s)."""
+        await self.clock.sleep_until(t_sim)
+
+    def rate(self, kind: type, t0: float, t1: float) -> float:
+        """Samples per simulated second received in [t0, t1)."""
+        n = sum(1 for s in self.samples[kind] if t0 <= s.t < t1)
+        return n / (t1 - t0)
+
+
+def run(coro):
+    return asyncio.run(coro)
+
+
+def test_sensors_arrive_with_plausible_values_and_rates(plant):
+    p = plant("tank-step", 2.0)
+
+    async def go():
+        async with Rig(p) as rig:
+            await rig.until(5.0)
+            return rig
+
+    rig = run(go())
+    t0, t1 = 1.0, 5.0  # after the drivers' first connect
+    assert 6.0 <= rig.rate(VelocitySample, t0, t1) <= 10.0
+    assert 3.5 <= rig.rate(PositionSample, t0, t1) <= 6.5
+    assert 80.0 <= rig.rate(GyroSample, t0, t1) <= 120.0
+    assert rig.rate(PressureSample, t0, t1) > 1.0  # polled by the driver at its own rate
+    v = [s for s in rig.samples[VelocitySample] if s.t >= t0]
+    assert all(s.valid for s in v)
+    vx = np.array([s.vx for s in v])
+    assert abs(vx.mean()) < 0.01 and 0.003 < vx.std() < 0.03  # σ = 0.01 m/s around a vehicle at rest
+    assert all(abs(s.altitude - 5.0) < 0.1 for s in v)  # the tank floor at 5 m, vehicle at the surface
+    pos = rig.samples[PositionSample][-1]
+    assert pos.valid and math.hypot(pos.x, pos.y) < 0.2
+    g = [s for s in rig.samples[GyroSample] if s.t >= t0]
+    assert all(s.valid for s in g) and abs(np.mean([s.yaw_rate for s in g])) < 1e-3
+    assert rig.sensors["gyro"].stats.seq_gaps == 0
+    pr = [s for s in rig.samples[PressureSample] if s.t >= t0]
+    assert all(abs(s.pressure - P_ATM) < 100.0 for s in pr)  # at the surface: p_atm ± noise
+    assert all(abs(s.temperature - 15.0) < 0.01 for s in pr)
+    assert all(all(f) for t, f in rig.fresh_log if t0 <= t)  # every ESC's status, all along
+
+
+def test_heave_thrust_moves_the_truth_down(plant, tmp_path):
+    p = plant("tank-step", 5.0)
+    B = load_vehicle(SITL_YAML, check_sampled=False).allocation.allocator()
+
+    async def go():
+        async with Rig(p) as rig:
+            await rig.until(1.0)
+            rig.thrusts = [float(q) for q in B.allocate(np.array([0.0, 0.0, 40.0, 0.0])).u]
+            await rig.until(8.0)
+            rig.thrusts = [0.0] * 8
+            await rig.until(8.5)
+            return rig
+
+    rig = run(go())
+    log = read_truth_log(p.ready["truth_log"])
+    t, z, F_w = log["t"], log["z"], log["F_w"]
+    assert np.all(z[t < 1.0] == 0.0)  # floating at the surface before
+    assert z[t < 8.0][-1] > 0.1  # pushed down (z is down)
+    assert np.all(np.diff(z[(t > 2.0) & (t < 8.0)]) >= 0.0)
+    pushing = F_w[(t > 2.0) & (t < 8.0)]
+    assert np.allclose(pushing, 40.0, atol=0.5)
+    assert abs(log["T6"][(t > 2.0) & (t < 8.0)].mean() - 20.0) < 0.5
+    pr = [s.pressure for s in rig.samples[PressureSample] if 7.0 < s.t < 8.0]
+    assert pr and min(pr) > P_ATM + 0.08 * 1025 * 9.80665  # the pressure driver sees the depth
+
+
+def test_bad_frames_are_counted_and_survived(plant, tmp_path):
+    path = write_scenario(tmp_path, "bad-frames", sitl={
+        "surface": True, "dvl": {"bad_frame_rate": 0.2}, "gyro": {"bad_frame_rate": 0.1},
+        "pressure": {"bad_frame_rate": 0.2}})
+    p = plant(path, 5.0)
+
+    async def go():
+        async with Rig(p) as rig:
+            await rig.until(10.0)
+            assert all(d.running for d in rig.sensors.values())
+            return rig
+
+    rig = run(go())
+    for kind in ("dvl", "gyro"):
+        st = rig.sensors[kind].stats
+        assert st.frames_bad > 0 and st.frames_ok > 2 * st.frames_bad, (kind, st)
+    assert rig.sensors["pressure"].stats.frames_bad + rig.sensors["pressure"].stats.timeouts > 0
+    assert rig.rate(VelocitySample, 5.0, 10.0) > 4.0
+    assert rig.rate(GyroSample, 5.0, 10.0) > 60.0
+    assert any(s.t > 9.0 for s in rig.samples[PressureSample])
+
+
+def test_faults_come_at_their_times_at_speedup_10(plant, tmp_path):
+    path = write_scenario(tmp_path, "faults", faults=[
+        {"t": 4.0, "kind": "dvl_dropout", "until": 7.0},
+        {"t": 5.0, "kind": "pressure_garbage"},
+        {"t": 6.0, "kind": "thruster_silent", "thrusters": [6]},
+        {"t": 8.0, "kind": "can_bus_off"},
+        {"t": 8.5, "kind": "gcs_loss"},
+    ])
+    p = plant(path, 10.0)
+
+    async def go():
+        async with Rig(p) as rig:
+            await rig.until(2.0)
+            rig.thrusts = [5.0] * 8
+            await rig.until(10.0)
+            return rig
+
+    rig = run(go())
+    # rates hold in simulated time at 10x
+    assert 6.0 <= rig.rate(VelocitySample, 1.0, 4.0) <= 10.0
+    assert 70.0 <= rig.rate(GyroSample, 1.0, 9.0) <= 130.0
+    faults = p.events("SITL-PLANT FAULT")
+    on = {(f["kind"], f["on"]): f["t"] for f in faults}
+    assert abs(on["dvl_dropout", True] - 4.0) < 0.02 and abs(on["dvl_dropout", False] - 7.0) < 0.02
+    assert abs(on["pressure_garbage", True] - 5.0) < 0.02
+    assert abs(on["can_bus_off", True] - 8.0) < 0.02 and abs(on["gcs_loss", True] - 8.5) < 0.02
+    # DVL: nothing between 4 s and 7 s (+ latency), then back
+    v = [s.t for s in rig.samples[VelocitySample]]
+    assert not [t for t in v if 4.3 < t < 7.0] and max(v) > 7.5
+    # pressure: no good reply after garbage started
+    assert max(s.t for s in rig.samples[PressureSample]) < 5.3
+    # thruster 6's ESC goes quiet at 6 s, the others at the bus-off (8 s)
+    fresh = rig.fresh_log
+    assert all(f[6] for t, f in fresh if 3.0 < t < 5.9) and not any(f[6] for t, f in fresh if 6.7 < t)
+    assert all(f[0] for t, f in fresh if 3.0 < t < 7.9) and not any(f[0] for t, f in fresh if 8.7 < t)
+    log = read_truth_log(p.ready["truth_log"])
+    t = log["t"]
+    assert np.allclose(log["T6"][(t > 3.0) & (t < 7.9)], 5.0, atol=0.1)  # silent ESC still obeys
+    assert np.all(log["T0"][t > 8.7] == 0.0)  # bus-off: the commands stop, the ESCs time out
+    assert "can_bus_off" in log["faults"][-1] and "gcs_loss" in log["faults"][-1]
