@@ -420,3 +420,26 @@ def _int_code(v: float, allowed: set | None, what: str) -> int:
     if allowed is not None and code not in allowed:
         raise ParamError(f"must be {what}, got {code}")
     return code
+
+
+def attach_params(cfg, vehicle) -> ParamStore:
+    """Give ``vehicle`` (the daemon's Autopilot) a ParamStore over ``cfg`` (a VehicleConfig).
+
+    ``on_change`` goes to ``vehicle.apply_gains(GainSet)`` / ``vehicle.apply_safety(SafetyConfig)``;
+    overrides loaded from ``<daemon.state_dir>/params.json`` are applied the same way at once,
+    so the vehicle starts with the persisted values. Sets and returns ``vehicle.params``.
+    """
+
+    def on_change(obj):
+        if isinstance(obj, GainSet):
+            vehicle.apply_gains(obj)
+        else:
+            vehicle.apply_safety(obj)
+
+    store = ParamStore(cfg, cfg.daemon.state_dir, on_change=on_change)
+    if store.gains != cfg.control.gains:
+        on_change(store.gains)
+    if store.safety != cfg.daemon.safety:
+        on_change(store.safety)
+    vehicle.params = store
+    return store

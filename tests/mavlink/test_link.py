@@ -8,7 +8,7 @@ from pymavlink import mavutil
 
 from autopilot.control.modes import Mode
 from autopilot.daemon.mavlink import modes as mm
-from tests.mavlink.helpers import M, wait_for
+from tests.mavlink.helpers import FakeVehicle, M, wait_for
 
 ACCEPTED, DENIED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED
 
@@ -312,3 +312,41 @@ def test_tlog_is_readable_by_pymavlink(harness, client, tmp_path):
     assert ("HEARTBEAT", 1) in seen and ("AUTOPILOT_VERSION", 1) in seen and ("ATTITUDE", 1) in seen
     assert ("HEARTBEAT", 255) in seen and ("COMMAND_LONG", 255) in seen  # received ones too
     assert abs(t_first - time.time()) < 60
+
+
+def test_make_link_attaches_params(vehicle, tmp_path):
+    """The daemon's entry point: a ParamStore is attached and persisted overrides reach it."""
+    import asyncio
+    from dataclasses import replace
+
+    from autopilot.daemon.mavlink import make_link
+    from autopilot.daemon.mavlink.settings import EndpointConfig, MavlinkConfig
+
+    (tmp_path / "params.json").write_text('{"version": 1, "params": {"ISMC_KP_Z": 5.0, "FS_GCS_ACT": 3}}')
+    cfg = replace(vehicle, daemon=replace(vehicle.daemon, state_dir=str(tmp_path), mavlink=MavlinkConfig(
+        endpoints=(EndpointConfig(kind="udpin", address="127.0.0.1:0"),))))
+
+    class AP(FakeVehicle):  # the daemon's Autopilot: params attached later, apply_* callbacks
+        params = None
+
+        def __init__(self):
+            super().__init__(None)
+            self.applied = []
+
+        def apply_gains(self, g):
+            self.applied.append(g)
+
+        def apply_safety(self, s):
+            self.applied.append(s)
+
+    ap = AP()
+    link = make_link(cfg, ap, time.monotonic)
+    assert ap.params is link.owned_params and ap.params.get("ISMC_KP_Z") == 5.0
+    assert ap.applied[0].ismc.k_p[2] == 5.0 and ap.applied[1].gcs_lost.value == "disarm"
+
+    async def run():
+        await link.start()
+        await asyncio.sleep(0.05)
+        await link.aclose()
+
+    asyncio.run(run())

@@ -152,6 +152,7 @@ class Link:
         self._persisting = False
         self._next_persist = 0.0
         self._started = False
+        self.owned_params = None  # a ParamStore made for us by make_link: closed in aclose
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat,
             "COMMAND_LONG": commands.handle_command,
@@ -229,6 +230,8 @@ class Link:
             await ep.transport.aclose()
         if self._tlog is not None:
             await loop.run_in_executor(None, self._tlog.close)
+        if self.owned_params is not None:
+            await loop.run_in_executor(None, self.owned_params.close)
 
     async def __aenter__(self) -> Link:
         await self.start()
