@@ -24,7 +24,8 @@ from autopilot.model.params import VehicleParams
 
 
 class Mode(IntEnum):
-    """Controller modes. The integer values are the MAVLink custom_mode numbers."""
+    """Controller modes (internal numbers; the MAVLink custom_mode encoding is in
+    :mod:`autopilot.daemon.mavlink.modes`)."""
 
     STANDBY = 0
     PD = 1

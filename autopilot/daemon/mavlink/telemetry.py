@@ -74,7 +74,7 @@ def sys_status(tel, errors_comm: int = 0, period: float = 0.1):
     if tel.armed and tel.mode is not Mode.STANDBY:
         enabled |= CONTROL_BITS
         health |= CONTROL_BITS
-    load = int(min(1000, max(0, tel.loop_compute_ms / (period * 1000.0) * 1000)))
+    load = int(min(1000, max(0, _fin(tel.loop_compute_ms) / (period * 1000.0) * 1000)))
     return M.MAVLink_sys_status_message(present, enabled, health, load, 0xFFFF, -1, -1, 0,
                                         min(errors_comm, 0xFFFF), min(tel.overruns, 0xFFFF), 0, 0, 0,
                                         0, 0, 0)
@@ -109,16 +109,23 @@ def latlon(cfg, north: float, east: float) -> tuple[int, int]:
     return int(round(lat * 1e7)), int(round(lon * 1e7))
 
 
+def _fin(x, default: float = 0.0) -> float:
+    """A float for an integer field: NaN/inf (no depth yet, a missing sensor) become ``default``."""
+    x = float(x)
+    return x if math.isfinite(x) else default
+
+
 def _i16(x: float) -> int:
-    return int(max(-32768, min(32767, round(x))))
+    return int(max(-32768, min(32767, round(_fin(x)))))
 
 
 def global_position_int(tel, cfg):
-    lat, lon = latlon(cfg, float(tel.eta[0]), float(tel.eta[1]))
+    lat, lon = latlon(cfg, _fin(tel.eta[0]), _fin(tel.eta[1]))
     vx, vy, vz = _ned_velocity(tel)
-    hdg = int(round(math.degrees(float(tel.eta[3])) * 100)) % 36000
-    alt = int(round((cfg.origin_alt - float(tel.depth)) * 1000))
-    return M.MAVLink_global_position_int_message(boot_ms(tel), lat, lon, alt, int(round(-float(tel.depth) * 1000)),
+    hdg = int(round(math.degrees(_fin(tel.eta[3])) * 100)) % 36000
+    depth = _fin(tel.depth)  # NaN until the pressure sensor is zeroed
+    alt = int(round((cfg.origin_alt - depth) * 1000))
+    return M.MAVLink_global_position_int_message(boot_ms(tel), lat, lon, alt, int(round(-depth * 1000)),
                                                  _i16(vx * 100), _i16(vy * 100), _i16(vz * 100), hdg)
 
 
@@ -128,7 +135,7 @@ def scaled_pressure(tel):
 
 
 def servo_output_raw(tel, full_scale: float):
-    pwm = [int(max(1100, min(1900, round(1500 + 400 * float(u) / full_scale)))) for u in tel.thrusts[:8]]
+    pwm = [int(max(1100, min(1900, round(1500 + 400 * _fin(u) / full_scale)))) for u in tel.thrusts[:8]]
     pwm += [0] * (8 - len(pwm))
     return M.MAVLink_servo_output_raw_message(boot_ms(tel) * 1000, 0, *pwm)
 
