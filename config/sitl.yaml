@@ -114,7 +114,7 @@ daemon:                   # the onboard daemon: drivers, estimator, failsafes, l
   thrusters:              # eight thrusters behind DroneCAN ESCs on the CAN bus, 1 Mbit/s
     driver: dronecan
     options:
-      interface: slcan
+      interface: auv_slcan   # python-can slcan, buffered reader (drivers/thrusters/slcan_fast.py)
       channel: /tmp/auv-sitl/slcan
       bitrate: 1000000    # bit/s
       node_id: 10

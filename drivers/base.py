@@ -385,6 +385,9 @@ class SensorDriver(ABC):
         self.name = name
         self.options = parse_options(self.Options, options)
         self.clock: Clock = clock if clock is not None else time.monotonic
+        # A clock that runs faster than real time (the SITL's) says so with a ``speedup``
+        # attribute; rates the driver itself paces (polling) are then in the clock's time.
+        self.speedup = float(getattr(self.clock, "speedup", 1.0))
         self.stats = DriverStats()
         self._latest: dict[type, Sample] = {}
         self._task: asyncio.Task[None] | None = None

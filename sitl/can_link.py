@@ -356,7 +356,8 @@ class CanLink:
         """The daemon's thruster options that reach this link (merge into thrusters.options)."""
         if self.choice.kind == "socketcan":
             return {"interface": "socketcan", "channel": self.daemon_channel}
-        return {"interface": "slcan", "channel": self.daemon_channel, "bitrate": self.bitrate}
+        # python-can's slcan with a buffered reader: the stock one reads a byte per call
+        return {"interface": "auv_slcan", "channel": self.daemon_channel, "bitrate": self.bitrate}
 
     @property
     def bus_off(self) -> bool:

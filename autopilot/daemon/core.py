@@ -38,6 +38,7 @@ from autopilot.errors import ConfigError
 
 log = logging.getLogger("autopilot")
 SENSORS = ("dvl", "gyro", "pressure")
+STALE_FLOOR_REAL = 0.1  # s of real time: the shortest timeout a sensor gets on a sped-up clock
 PROFILE_KINDS = ("step", "ramp", "sine", "stop")
 
 
@@ -50,6 +51,7 @@ class Autopilot:
         self.cfg = cfg
         self.clock = clock
         self.period = cfg.control.period
+        self._stale_floor = STALE_FLOOR_REAL * float(getattr(clock, "speedup", 1.0))
         self.sensors = {k: sensors.get(k) for k in SENSORS}
         self.thrusters = thrusters
         self.cycle_log = cycle_log
@@ -106,15 +108,31 @@ class Autopilot:
         return out
 
     # ------------------------------------------------------------------------------ health
+    def _stale(self, drv, now: float) -> bool:
+        timeout = getattr(getattr(drv, "options", None), "timeout", None)
+        if timeout is None:
+            return drv.is_stale(now)
+        return drv.age(now) > max(timeout, self._stale_floor)
+
+    def thrusters_fresh(self, now: float) -> tuple[bool, ...]:
+        th = self.thrusters
+        timeout = max(getattr(th, "status_timeout_s", 0.0), self._stale_floor)
+        if not hasattr(th, "status_timeout_s"):
+            return tuple(th.fresh(now))
+        return tuple(s is not None and now - s.t <= timeout for s in th.status())
+
     def freshness(self, now: float) -> dict[str, bool]:
-        out = {k: (d is not None and not d.is_stale(now)) for k, d in self.sensors.items()}
+        """Which sensors have a sample younger than their timeout (clock time). On a clock
+        faster than real time the timeout is never below STALE_FLOOR_REAL real seconds: a
+        loaded host's scheduler cannot deliver bytes faster than that, whatever the speedup."""
+        out = {k: (d is not None and not self._stale(d, now)) for k, d in self.sensors.items()}
         th = self.thrusters
         if th is None:
             out["thrusters"] = False
         else:
             ok = bool(th.is_open and th.bus_ok)
             if ok and self.cfg.daemon.thrusters.status_required:
-                ok = all(th.fresh(now))
+                ok = all(self.thrusters_fresh(now))
             out["thrusters"] = ok
         return out
 
@@ -156,7 +174,7 @@ class Autopilot:
             return "CAN bus closed"
         if not th.bus_ok:
             return "CAN bus error"
-        stale = [str(i + 1) for i, ok in enumerate(th.fresh(now)) if not ok]
+        stale = [str(i + 1) for i, ok in enumerate(self.thrusters_fresh(now)) if not ok]
         return f"no ESC status from thruster(s) {','.join(stale)}" if stale else "thruster fault"
 
     # ------------------------------------------------------------------------------ the cycle
@@ -207,6 +225,8 @@ class Autopilot:
         else:
             if action is Action.HOLD or not est.horizontal_valid:
                 # hold depth and heading only: no horizontal error, no horizontal force
+                for axis in (0, 1):
+                    self.reference.profiles.pop(axis, None)
                 self.reference.target[:2] = est.eta[:2]
                 self.reference.state.eta_r[:2] = est.eta[:2]
                 self.reference.state.eta_r_dot[:2] = 0.0
@@ -252,7 +272,7 @@ class Autopilot:
                                            bool(fresh.get("thrusters", False)))
         escs: tuple = (None,) * 8
         if th is not None:
-            ok = th.fresh(now)
+            ok = self.thrusters_fresh(now)
             escs = tuple(None if st is None else EscTelemetry(st.rpm, st.voltage, st.current, st.temperature_c,
                                                                st.error_count, ok[i])
                          for i, st in enumerate(th.status()))
@@ -302,7 +322,7 @@ class Autopilot:
         old = self.requested_mode
         self.requested_mode = mode
         if old is not mode:
-            self.event(Severity.NOTICE, f"mode {old.name} → {mode.name} ({source})")
+            self.event(Severity.NOTICE, f"mode {old.name} -> {mode.name} ({source})")
         return CommandResult.ok()
 
     def set_setpoint(self, sp: Setpoint, source: str) -> CommandResult:

@@ -23,6 +23,8 @@ import numpy as np
 from autopilot.daemon.settings import EstimatorConfig
 from drivers.pressure.depth import SurfaceZero, depth_hydrostatic, depth_unesco
 
+GATE_REACQUIRE = 5  # consecutive out-of-gate depth samples after which the new level is taken
+
 
 @dataclass(frozen=True)
 class Estimate:
@@ -53,6 +55,9 @@ class Estimator:
         else:
             self.p_surface = None
         self.bad_samples = 0
+        self.depth_rejected = 0
+        self._rejects_in_row = 0
+        self._t_depth: float | None = None
 
     # -- listeners (one call per sample, from the driver tasks) -----------------------------
     def on_gyro(self, s) -> None:
@@ -103,9 +108,22 @@ class Estimator:
             return
         c = self.cfg
         if c.depth_formula == "unesco":
-            self.depth = float(depth_unesco(self.pressure, c.latitude, self.p_surface))
+            depth = float(depth_unesco(self.pressure, c.latitude, self.p_surface))
         else:
-            self.depth = float(depth_hydrostatic(self.pressure, self.p_surface, c.water_density, c.gravity))
+            depth = float(depth_hydrostatic(self.pressure, self.p_surface, c.water_density, c.gravity))
+        # Gate: the vehicle cannot change depth faster than max_depth_rate. A sample beyond that
+        # (a corrupted or misattributed reading that passed its checksum) is dropped and
+        # counted; after GATE_REACQUIRE rejections in a row the new level is accepted.
+        if math.isfinite(self.depth) and self._t_depth is not None:
+            dt = max(s.t - self._t_depth, 0.0)
+            if abs(depth - self.depth) > c.max_depth_rate * dt + 0.5:
+                self.depth_rejected += 1
+                self._rejects_in_row += 1
+                if self._rejects_in_row < GATE_REACQUIRE:
+                    return
+        self._rejects_in_row = 0
+        self.depth = depth
+        self._t_depth = s.t
 
     # -- once per cycle ----------------------------------------------------------------------
     def estimate(self, horizontal_fresh: bool, heading_fresh: bool, depth_fresh: bool) -> Estimate:

@@ -16,20 +16,25 @@ from autopilot.daemon.api import ProfileRequest
 
 
 class ReferenceManager:
+    """Target + per-axis profiles (one running profile per axis: x and y ramps can run together,
+    as in the paper's horizontal scenario)."""
+
     def __init__(self, filt: SetpointFilter):
         self.filter = filt
         self.target = np.zeros(4)
         self.state = filt.start(np.zeros(4))
-        self.profile: ProfileRequest | None = None
-        self.profile_t0 = 0.0
-        self.profile_offset = np.zeros(4)  # offset of a finished ramp, kept
+        self.profiles: dict[int, tuple[ProfileRequest, float]] = {}
+
+    @property
+    def profile(self) -> ProfileRequest | None:
+        """One running profile (for telemetry), or None."""
+        return next(iter(self.profiles.values()))[0] if self.profiles else None
 
     def hold(self, eta) -> None:
         """Take the current pose as target and reset the filter there (on arming, on hold)."""
         self.target = np.array(eta, dtype=float)
         self.state = self.filter.start(self.target)
-        self.profile = None
-        self.profile_offset = np.zeros(4)
+        self.profiles = {}
 
     def set_target(self, values) -> None:
         """``values``: 4 entries, None keeps the current target on that axis."""
@@ -38,49 +43,46 @@ class ReferenceManager:
                 self.target[i] = float(v)
 
     def start_profile(self, req: ProfileRequest, t: float) -> None:
-        if req.kind == "stop":
-            self._fold_profile(t)
-            self.profile = None
-            return
-        self._fold_profile(t)
+        """Start ``req`` on its axis (replacing one running there); "stop" ends it, keeping the
+        offset it had reached; "step" moves the target (smoothed like a setpoint)."""
+        self._fold(req.axis, t)
         if req.kind == "step":
             self.target[req.axis] += req.amplitude
-            self.profile = None
-            return
-        self.profile, self.profile_t0 = req, t
+        elif req.kind != "stop":
+            self.profiles[req.axis] = (req, t)
 
-    def _fold_profile(self, t: float) -> None:
+    def _fold(self, axis: int, t: float) -> None:
         """Move a running profile's current offset into the target so stopping it is smooth."""
-        if self.profile is not None:
-            off, _, _ = self._profile_terms(t)
-            self.target = self.target + off
-            self.state = self.filter.start(self.state.eta_r + off)
+        if axis in self.profiles:
+            off = self._terms(axis, t)[0]
+            del self.profiles[axis]
+            self.target[axis] += off
+            eta_r = self.state.eta_r.copy()
+            eta_r[axis] += off
+            self.state = type(self.state)(eta_r, self.state.eta_r_dot.copy())
 
-    def _profile_terms(self, t: float):
-        z = np.zeros(4)
-        p = self.profile
-        if p is None:
-            return z, z.copy(), z.copy()
-        tau = t - self.profile_t0
+    def _terms(self, axis: int, t: float) -> tuple[float, float, float]:
+        p, t0 = self.profiles[axis]
+        tau = t - t0
+        ended = p.duration > 0 and tau >= p.duration
         if p.duration > 0:
             tau = min(tau, p.duration)
-        off, rate, acc = z.copy(), z.copy(), z.copy()
-        ended = p.duration > 0 and t - self.profile_t0 >= p.duration
         if p.kind == "ramp":
-            off[p.axis] = p.rate * tau
-            rate[p.axis] = 0.0 if ended else p.rate
-        elif p.kind == "sine":
-            w = 2 * math.pi / p.period
-            off[p.axis] = p.amplitude * (1 - math.cos(w * tau))
-            if not ended:
-                rate[p.axis] = p.amplitude * w * math.sin(w * tau)
-                acc[p.axis] = p.amplitude * w * w * math.cos(w * tau)
-        return off, rate, acc
+            return p.rate * tau, (0.0 if ended else p.rate), 0.0
+        w = 2 * math.pi / p.period  # "sine": eq (35)'s A − A cos(2πτ/P)
+        if ended:
+            return p.amplitude * (1 - math.cos(w * tau)), 0.0, 0.0
+        return (p.amplitude * (1 - math.cos(w * tau)), p.amplitude * w * math.sin(w * tau),
+                p.amplitude * w * w * math.cos(w * tau))
 
     def step(self, t: float, dt: float):
         """Return η_r, η̇_r, η̈_r at ``t`` after advancing the filter by ``dt``."""
         self.state, a = self.filter.step(self.state, self.target, dt)
-        off, rate, acc = self._profile_terms(t)
-        eta_r = self.state.eta_r + off
+        eta_r, rate, acc = self.state.eta_r.copy(), self.state.eta_r_dot.copy(), a.copy()
+        for axis in self.profiles:
+            off, r, q = self._terms(axis, t)
+            eta_r[axis] += off
+            rate[axis] += r
+            acc[axis] += q
         eta_r[3] = (eta_r[3] + math.pi) % (2 * math.pi) - math.pi
-        return eta_r, self.state.eta_r_dot + rate, a + acc
+        return eta_r, rate, acc

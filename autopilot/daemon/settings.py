@@ -51,6 +51,8 @@ class EstimatorConfig:
     surface_pressure: float = 0.0
     initial_heading: float = 0.0
     use_dvl_position: bool = True
+    max_depth_rate: float = 5.0  # m/s: a faster apparent depth change is a bad reading
+
 
     def __post_init__(self):
         if not 900 <= self.water_density <= 1100:
@@ -61,6 +63,8 @@ class EstimatorConfig:
             raise ValueError(f"depth_formula must be hydrostatic or unesco, got {self.depth_formula!r}")
         if not 1 <= self.surface_samples <= 1000:
             raise ValueError("surface_samples must be in [1, 1000]")
+        if not 0.1 <= self.max_depth_rate <= 100:
+            raise ValueError("max_depth_rate must be in [0.1, 100] m/s")
 
 
 @dataclass(frozen=True)

@@ -145,6 +145,7 @@ class KellerParser(BufferedParser):
         self.firmware: tuple[int, int, int, int] | None = None
         self.events: deque[KellerEvent] = deque(maxlen=32)
         self._pending: deque[bytes] = deque(maxlen=8)
+        self.unsolicited = 0  # replies that matched no pending request (dropped)
 
     def expect(self, request: bytes) -> None:
         """Record a request just sent, so its echo is dropped and its reply decoded."""
@@ -207,7 +208,13 @@ class KellerParser(BufferedParser):
             self.events.append(KellerEvent("f48", self.firmware, status=frame[7], function=F48))
             return None
         req = self._pop_pending(F73)
-        channel = req[2] if req is not None else self.pressure_channel
+        if req is None:
+            # A reply nobody waits for (a late answer to a request that timed out): its channel
+            # is unknown (F73 replies do not echo it), so taking it as pressure could turn a
+            # temperature of 15 °C into 15 bar. Counted and dropped.
+            self.unsolicited += 1
+            return None
+        channel = req[2]
         (value,) = struct.unpack(">f", frame[2:6])
         status = frame[6]
         self.events.append(KellerEvent("f73", value, channel, status, F73))
@@ -419,7 +426,7 @@ class KellerSeries30(SensorDriver):
     async def _poll(self) -> None:
         o = self.options
         loop = asyncio.get_running_loop()
-        period = 1.0 / o.rate_hz
+        period = 1.0 / (o.rate_hz * self.speedup)  # rate_hz is in the driver clock's time
         initialised = False
         misses = 0
         deadline = loop.time()
@@ -442,6 +449,10 @@ class KellerSeries30(SensorDriver):
                 misses += 1
                 if misses >= o.max_timeouts:
                     raise TransportError(f"{self.name}: {misses} requests unanswered") from None
+                # let a late reply arrive while nothing is pending, so it is dropped rather than
+                # taken as the answer to the next request
+                await asyncio.sleep(o.reply_timeout)
+                self.parser.clear_pending()
             deadline += period
             delay = deadline - loop.time()
             if delay < 0:

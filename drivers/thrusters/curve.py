@@ -198,7 +198,7 @@ class ThrustCurve:
     def _raw_scalar(self, F: float) -> int:
         """:meth:`raw` for one Python float, with ``math`` (the daemon calls this 80 times a
         second; numpy on scalars costs ~30 µs each). Same formula as :meth:`command`."""
-        if not math.isfinite(F) or abs(F) <= self.min_thrust_N:
+        if math.isnan(F) or abs(F) <= self.min_thrust_N:  # ±inf clamps, as in command()
             return 0
         F = min(max(F, -self.max_reverse_N), self.max_forward_N)
         if F > 0:

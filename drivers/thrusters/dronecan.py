@@ -35,7 +35,8 @@ CAN_ERR_BUSOFF = 0x0040
 CAN_ERR_RESTARTED = 0x0100
 """Error class bit: the controller restarted after bus-off."""
 
-INTERFACES = ("socketcan", "virtual", "slcan")
+INTERFACES = ("socketcan", "virtual", "slcan", "auv_slcan")  # auv_slcan: drivers.thrusters.slcan_fast
+SLCAN = ("slcan", "auv_slcan")
 
 DEFAULTS: dict[str, Any] = {
     "interface": "socketcan",
@@ -165,6 +166,8 @@ def _curves(value: Any) -> tuple[ThrustCurve, ...]:
 def _slcan_pending(bus: can.BusABC) -> bool:
     """True when python-can's slcan bus has unread serial bytes (its ``recv`` may return None early)."""
     port = getattr(bus, "serialPortOrig", None)
+    if b"\r" in getattr(bus, "_buffer", b""):  # a buffered reader holds a complete line already
+        return True
     try:
         return port is not None and port.in_waiting > 0
     except (OSError, ValueError):
@@ -181,7 +184,7 @@ class DroneCanThrusters:
     options : dict
         Keys (all optional; an unknown key is a :class:`DriverConfigError` naming it):
 
-        ``interface`` : {"socketcan", "virtual", "slcan"}, default "socketcan"
+        ``interface`` : {"socketcan", "virtual", "slcan", "auv_slcan"}, default "socketcan"
             python-can interface.
         ``channel`` : str, default "can0"
             python-can channel ("vcan0", a virtual channel name, or the slcan serial/pty path).
@@ -287,7 +290,7 @@ class DroneCanThrusters:
         if self._bus is not None:
             return
         kwargs: dict[str, Any] = {"interface": self.interface, "channel": self.channel}
-        if self.interface == "slcan":
+        if self.interface in SLCAN:
             kwargs.update(bitrate=self.bitrate, sleep_after_open=self.sleep_after_open_s)
         elif self.interface == "virtual":
             kwargs.update(bitrate=self.bitrate)
@@ -465,7 +468,7 @@ class DroneCanThrusters:
                 self._bus_ok = False
                 break
             if msg is None:
-                if self.interface == "slcan" and _slcan_pending(bus):
+                if self.interface in SLCAN and _slcan_pending(bus):
                     continue  # python-can's slcan returns None for each ack line ("Z\r")
                 break
             decoded += self._handle(msg)

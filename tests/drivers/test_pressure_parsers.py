@@ -103,10 +103,25 @@ def test_device_answers_channels_and_rejects_unknown():
     assert dev.feed(b"\x03\x49\x01\x00\x00") == b""  # bad CRC: ignored
 
 
+def asked(p, n=1, address=1, channel=1):
+    """The parser only attributes a reply to a request it was told about (F73 replies do not
+    echo their channel)."""
+    for _ in range(n):
+        p.expect(f73_request(address, channel))
+    return p
+
+
+def test_unsolicited_reply_is_dropped_not_taken_as_pressure():
+    p = KellerParser(address=1)
+    assert p.feed(f73_reply(15.0), 0.0) == []  # e.g. a late temperature reply after a timeout
+    assert p.unsolicited == 1
+    assert [s.pressure for s in asked(p).feed(f73_reply(1.25), 0.0)] == [1.25e5]
+
+
 def test_corrupted_reply_rejected_and_counted():
     bad = bytearray(P1_REPLY)
     bad[-1] ^= 0xFF
-    p = KellerParser(address=1)
+    p = asked(KellerParser(address=1), 2)
     assert p.feed(bytes(bad), 0.0) == []
     assert p.stats.frames_bad == 1 and p.stats.frames_ok == 0
     assert p.stats.bytes_discarded == len(bad) - 3  # a short tail waits for more bytes
@@ -115,15 +130,15 @@ def test_corrupted_reply_rejected_and_counted():
 
 
 def test_cut_frame_and_garbage_resync():
-    p = KellerParser(address=1)
+    p = asked(KellerParser(address=1), 2)
     out = p.feed(b"\x00\x01\x02\x49" + P1_REPLY[:5] + f73_reply(3.0) + b"\xff" + f73_reply(4.0), 0.0)
     assert [s.pressure for s in out] == [3e5, 4e5]
     assert p.stats.frames_ok == 2
 
 
 def test_other_addresses_skipped_unless_transparent():
-    assert KellerParser(address=2).feed(P1_REPLY, 0.0) == []
-    assert len(KellerParser(address=250).feed(P1_REPLY, 0.0)) == 1
+    assert asked(KellerParser(address=2), address=2).feed(P1_REPLY, 0.0) == []
+    assert len(asked(KellerParser(address=250), address=250).feed(P1_REPLY, 0.0)) == 1
     with pytest.raises(DriverConfigError):
         KellerParser(address=0)
 
@@ -152,8 +167,9 @@ def test_random_bytes_never_raise(data, cuts):
 )
 def test_frames_recovered_between_garbage(items, cuts):
     p = KellerParser(address=1)
-    data = b"".join(junk + f73_reply(bar) for junk, bar in items)
-    got = [s.pressure for s in feed_chunks(p, data, cuts)]
+    got = []
+    for junk, bar in items:  # request, then garbage and the reply, cut anywhere
+        got += [s.pressure for s in feed_chunks(asked(p), junk + f73_reply(bar), cuts)]
     assert got[-len(items) :] == [bar * 1e5 for _, bar in items]
 
 

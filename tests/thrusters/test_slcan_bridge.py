@@ -25,13 +25,18 @@ def pty():
     p.close()
 
 
-def slcan_options(path: str) -> dict:
-    return {"interface": "slcan", "channel": path, "bitrate": 1_000_000}
+# python-can's own slcan and our buffered subclass (drivers.thrusters.slcan_fast) must behave alike
+IFACES = ["slcan", "auv_slcan"]
 
 
-def test_adapter_answers_the_host_setup_and_frames(pty):
+def slcan_options(path: str, interface: str = "slcan") -> dict:
+    return {"interface": interface, "channel": path, "bitrate": 1_000_000}
+
+
+@pytest.mark.parametrize("iface", IFACES)
+def test_adapter_answers_the_host_setup_and_frames(pty, iface):
     dev = SlcanDeviceBus(pty.master_fd)
-    host = can.Bus(interface="slcan", channel=pty.slave_path, bitrate=500_000, sleep_after_open=0)
+    host = can.Bus(interface=iface, channel=pty.slave_path, bitrate=500_000, sleep_after_open=0)
     try:
         host.send(can.Message(arbitration_id=0x1F040664, is_extended_id=True, data=b"\x01\x02\xc0"))
         host.send(can.Message(arbitration_id=0x123, is_extended_id=False, data=b""))
@@ -62,11 +67,12 @@ def test_frames_before_open_and_garbage_are_rejected(pty):
     dev.shutdown()
 
 
-def test_roundtrip_over_slcan_pty(pty):
+@pytest.mark.parametrize("iface", IFACES)
+def test_roundtrip_over_slcan_pty(pty, iface):
     dev = SlcanDeviceBus(pty.master_fd)
     try:
         emu = make_emulator(dev)
-        drv = DroneCanThrusters("thr", slcan_options(pty.slave_path))
+        drv = DroneCanThrusters("thr", slcan_options(pty.slave_path, iface))
         drv.open()
         check_roundtrip(drv, emu)
         drv.shutdown()

@@ -1,0 +1,266 @@
+"""``auv-sitl run``: the real daemon flying the simulated Cyclops through its real drivers.
+
+Three parties on one machine, on one simulated clock (t = speedup·(monotonic − epoch)):
+1. the plant process (:mod:`sitl.plant_process`): truth model, sensors on their real wires,
+   ESCs on CAN (vcan0 when the kernel has it, else slcan over a pty);
+2. the daemon, unchanged (``python -m autopilot``), with ``config/sitl.yaml`` plus the
+   run's own paths (logs, state) and the CAN channel the plant reports;
+3. a scripted ground station (:mod:`sitl.gcs`) over MAVLink that arms, sends the setpoint or
+   profile and switches controllers at each phase, as in the tank experiment.
+The processes are always stopped (SIGTERM, then SIGKILL), also when something fails.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import yaml
+
+from autopilot.config import load_vehicle
+from autopilot.control.modes import Mode
+from autopilot.daemon.clock import ScaledClock
+from sitl.fullstack_results import Phase, format_table, phase_table, plot_phases, read_csv
+from sitl.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+VEHICLE = ROOT / "config" / "cyclops.yaml"
+SITL_CONFIG = ROOT / "config" / "sitl.yaml"
+STARTUP_MARGIN = 6.0  # real s between launch and simulated t = 0: both processes up by then
+EXPECTED_FAILSAFE = {"dvl_dropout": "dvl_stale", "gyro_dropout": "gyro_stale", "pressure_dropout": "pressure_stale",
+                     "pressure_garbage": "pressure_stale", "thruster_silent": "thruster_fault",
+                     "thruster_dead": "thruster_fault", "can_bus_off": "thruster_fault", "gcs_loss": "gcs_lost"}
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Proc:
+    """A child process in its own session, its output copied to a file and watched for lines."""
+
+    def __init__(self, name: str, argv: list[str], env: dict, log_path: Path):
+        self.name = name
+        self.log_path = log_path
+        self.lines: list[str] = []
+        self._f = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - closed in stop()
+        self.p = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True, start_new_session=True)
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self) -> None:
+        for line in self.p.stdout:
+            self.lines.append(line.rstrip("\n"))
+            self._f.write(line)
+            self._f.flush()
+
+    def wait_line(self, prefix: str, timeout: float) -> str | None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for ln in self.lines:
+                if ln.startswith(prefix):
+                    return ln
+            if self.p.poll() is not None:
+                return None
+            time.sleep(0.05)
+        return None
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        if self.p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.p.pid, signal.SIGTERM)
+            try:
+                self.p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(self.p.pid, signal.SIGKILL)
+                self.p.wait(5)
+        self._t.join(2)
+        self._f.close()
+        return self.p.returncode
+
+
+def daemon_config(run_dir: Path, ready: dict, gcs_port: int) -> Path:
+    """config/sitl.yaml with this run's paths, the plant's ports and CAN channel, and an extra
+    MAVLink endpoint for the scripted ground station (QGC's udpout 14550 stays)."""
+    data = yaml.safe_load(SITL_CONFIG.read_text())
+    d = data["daemon"]
+    for kind, opts in ready.get("daemon_options", {}).get("sensors", {}).items():
+        d["sensors"][kind]["options"].update(opts)
+    d["thrusters"]["options"].update(ready.get("daemon_options", {}).get("thrusters", {}))
+    d["log"]["dir"] = str(run_dir / "log")
+    d["state_dir"] = str(run_dir / "state")
+    eps = list(d.get("mavlink", {}).get("endpoints", []))
+    eps.append({"kind": "udpin", "address": f"127.0.0.1:{gcs_port}", "name": "scripted-gcs"})
+    d.setdefault("mavlink", {})["endpoints"] = eps
+    d["mavlink"]["tlog"] = str(run_dir / "daemon.tlog")
+    path = run_dir / "daemon.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def fly(gcs, scn, clock, log) -> dict:
+    """The scenario from the ground station: returns what happened (times are simulated)."""
+    from sitl.gcs import ScriptedGcs  # noqa: F401 - the type
+
+    out = {"arm_time": None, "mode_changes": [], "refused": []}
+    if not gcs.wait_heartbeat(30.0):
+        raise RuntimeError("no HEARTBEAT from the daemon within 30 s")
+    phases = list(scn.phases) or []
+    first = Mode.parse(phases[0].mode) if phases else Mode.ISMC
+    gcs.wait_until(0.0)
+    gcs.set_mode(first)
+    if not gcs.arm(60.0):
+        raise RuntimeError("the daemon refused to arm: " + "; ".join(gcs.texts[-3:]))
+    out["arm_time"] = clock.now()
+    log(f"t={clock.now():7.1f} s armed, mode {first.name}")
+    ref = scn.reference
+    x, y, _, yaw = gcs.current_pose()
+    if ref.kind == "step":
+        gcs.setpoint(ref.value[0], ref.value[1], ref.value[2], ref.value[3])
+    elif ref.kind == "ramp":
+        for axis, rate in enumerate(ref.rate):
+            if rate:
+                gcs.profile("ramp", axis, rate=rate, duration=scn.duration)
+    elif ref.kind == "cosine":
+        gcs.profile("sine", ref.axis, amplitude=ref.amplitude, period=ref.period)
+    else:
+        gcs.setpoint(x, y, ref.start[2], yaw)
+    for ph in phases[1:]:
+        _wait_with_faults(gcs, scn, ph.t, clock)
+        ok = gcs.set_mode(Mode.parse(ph.mode))
+        out["mode_changes"].append({"t": clock.now(), "mode": ph.mode, "accepted": ok})
+        log(f"t={clock.now():7.1f} s mode {ph.mode.upper()} {'accepted' if ok else 'REFUSED'}")
+    _wait_with_faults(gcs, scn, scn.duration, clock)
+    gcs.quiet = False
+    out["disarmed"] = gcs.disarm()
+    log(f"t={clock.now():7.1f} s disarmed")
+    return out
+
+
+def _wait_with_faults(gcs, scn, t_end: float, clock) -> None:
+    while clock.now() < t_end:
+        t = clock.now()
+        gcs.quiet = any(f.kind == "gcs_loss" and f.active(t) for f in scn.faults)
+        gcs.pump(0.05)
+
+
+def assess_faults(scn, cyc: dict, vehicle) -> list[dict]:
+    """Did each fault's failsafe appear after it, and was the thrust then safe?"""
+    out = []
+    fs_col = cyc.get("failsafe_raw", [])
+    for f in scn.faults:
+        name = EXPECTED_FAILSAFE[f.kind]
+        action = getattr(vehicle.daemon.safety, name)
+        idx = [i for i, (t, s) in enumerate(zip(cyc["t"], fs_col, strict=True)) if t >= f.t and name in s]
+        rec = {"fault": f.kind, "t": f.t, "failsafe": name, "action": str(action), "raised": bool(idx)}
+        if idx:
+            i0 = idx[0]
+            rec["raised_after"] = float(cyc["t"][i0] - f.t)
+            thr = [[cyc[f"thrust{k}"][i] for k in range(1, 9)] for i in idx[1:]]
+            if str(action) == "disarm":
+                rec["safe_thrust"] = all(all(abs(v) < 1e-9 for v in row) for row in thr)
+            elif str(action) == "surface":
+                rec["safe_thrust"] = all(all(abs(v) < 1e-9 for v in row[:6]) and row[6] < 0 and row[7] < 0
+                                         for row in thr)
+            elif str(action) == "hold":
+                # hold: no horizontal force (surge thrusters idle) while depth and heading are kept
+                rec["safe_thrust"] = all(abs(row[0]) < 1e-9 and abs(row[1]) < 1e-9 for row in thr) \
+                    if name == "dvl_stale" else True
+            else:
+                rec["safe_thrust"] = True
+        out.append(rec)
+    return out
+
+
+def read_cycle_log(log_dir: Path) -> dict:
+    files = sorted(log_dir.glob("cycles-*.csv"))
+    cyc = read_csv(files)
+    import csv
+
+    raw = []
+    for p in files:  # the failsafe column is text
+        with open(p, newline="", encoding="utf-8") as fh:
+            r = csv.DictReader(fh)
+            raw.extend(row.get("failsafe", "") for row in r)
+    cyc["failsafe_raw"] = raw[: len(cyc.get("t", []))]
+    return cyc
+
+
+def main(args) -> int:
+    scn = load_scenario(args.scenario)
+    vehicle = load_vehicle(VEHICLE)
+    speedup = float(args.speedup)
+    run_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix=f"auv-sitl-{scn.name}-"))
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+    def log(msg):
+        print(msg, flush=True)
+
+    epoch = time.monotonic() + STARTUP_MARGIN
+    clock = ScaledClock(speedup, epoch)
+    env = dict(os.environ, AUV_CLOCK_SPEEDUP=str(speedup), AUV_CLOCK_EPOCH=repr(epoch), PYTHONUNBUFFERED="1")
+    procs: list[Proc] = []
+    gcs = None
+    try:
+        plant = Proc("plant", [sys.executable, "-m", "sitl.plant_process", "--vehicle", str(VEHICLE),
+                               "--sitl-config", str(SITL_CONFIG), "--scenario", args.scenario,
+                               "--truth-log", str(run_dir / "truth.csv"),
+                               "--duration", str(scn.duration + 5.0)], env, run_dir / "plant.log")
+        procs.append(plant)
+        can_line = plant.wait_line("CAN:", 30)
+        ready_line = plant.wait_line("SITL-PLANT READY", 30)
+        if ready_line is None:
+            raise RuntimeError(f"the plant process did not start; see {run_dir / 'plant.log'}")
+        ready = json.loads(ready_line.split(" ", 2)[2])
+        log(f"{can_line}   (scenario {scn.name}, speedup {speedup:g}, run dir {run_dir})")
+        gcs_port = _free_udp_port()
+        cfg_path = daemon_config(run_dir, ready, gcs_port)
+        daemon = Proc("daemon", [sys.executable, "-m", "autopilot", "--config", str(cfg_path)], env,
+                      run_dir / "daemon.log")
+        procs.append(daemon)
+        from sitl.gcs import ScriptedGcs
+
+        gcs = ScriptedGcs(f"udpout:127.0.0.1:{gcs_port}", clock, log)
+        flight = fly(gcs, scn, clock, log)
+    finally:
+        if gcs is not None:
+            gcs.close()
+        rcs = {p.name: p.stop() for p in reversed(procs)}
+    cyc = read_cycle_log(run_dir / "log")
+    truth = read_csv(run_dir / "truth.csv")
+    t_end = min(scn.duration, float(cyc["t"].max()) if cyc.get("t", []).size else 0.0)
+    starts = [(Mode.parse(p.mode).name.lower(), p.t) for p in scn.phases] or [("ismc", 0.0)]
+    phases = [Phase(m, t0, (starts[i + 1][1] if i + 1 < len(starts) else t_end)) for i, (m, t0) in enumerate(starts)]
+    rows = phase_table(cyc, truth, phases)
+    overruns = int(cyc["overruns"].max()) if cyc.get("overruns", []).size else 0
+    faults = assess_faults(scn, cyc, vehicle) if scn.faults else []
+    result = {"scenario": scn.name, "speedup": speedup, "can": ready.get("can", ""), "phases": rows,
+              "overruns": overruns, "arm_time": flight.get("arm_time"), "mode_changes": flight["mode_changes"],
+              "faults": faults, "exit_codes": rcs, "run_dir": str(run_dir)}
+    print(format_table(rows))
+    for f in faults:
+        raised = f"raised after {f['raised_after']:.1f} s" if f["raised"] else "NOT RAISED"
+        print(f"fault {f['fault']} at {f['t']:g} s -> {f['failsafe']} ({f['action']}): {raised}, "
+              f"thrust {'safe' if f.get('safe_thrust') else 'NOT SAFE'}")
+    print(f"overruns: {overruns}")
+    fig = plot_phases(cyc, truth, phases, run_dir / f"{scn.name}.png",
+                      f"{scn.name}: response and control input, speedup {speedup:g}",
+                      axis=scn.reference.axis if scn.reference.kind == "cosine" else 2)
+    out_dir = Path(args.out) if args.out else run_dir
+    (out_dir / "results.json").write_text(json.dumps(result, indent=2))
+    print(f"wrote {out_dir / 'results.json'} and {fig}")
+    ok = all(f["raised"] and f.get("safe_thrust") for f in faults)
+    return 0 if ok else 1

@@ -1,0 +1,140 @@
+"""Results of a full-stack run: rms error per phase from the plant's truth and the daemon's
+reference, and figures like the paper's 15-18.
+
+Inputs are the two CSV files the processes write: the daemon's cycle log (``t``, ``mode``,
+``eta_r_*`` … see :data:`autopilot.daemon.cyclelog.COLUMNS`) and the plant's truth log (``t``,
+``x``, ``y``, ``z``, ``psi``, …, thrusts). Both are on the shared simulated clock. The error is
+e = η_r(t_k) − η_truth(t_k) at the daemon's cycle times, truth interpolated linearly.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+AXES = ("surge", "sway", "heave", "yaw")
+ETA_R = ("eta_r_x", "eta_r_y", "eta_r_z", "eta_r_psi")
+TRUTH = ("x", "y", "z", "psi")
+
+
+def read_csv(paths) -> dict[str, np.ndarray]:
+    """Columns of one or more CSV files with the same header (rotated logs), concatenated."""
+    if isinstance(paths, str | Path):
+        paths = [paths]
+    cols: dict[str, list] = {}
+    for p in paths:
+        with open(p, newline="", encoding="utf-8") as f:
+            r = csv.reader(f)
+            header = next(r, None)
+            if header is None:
+                continue
+            for name in header:
+                cols.setdefault(name, [])
+            for row in r:
+                if len(row) != len(header):
+                    continue  # a row cut by a kill: skip it
+                for name, v in zip(header, row, strict=True):
+                    try:
+                        cols[name].append(float(v))
+                    except ValueError:
+                        cols[name].append(np.nan)
+    return {k: np.asarray(v) for k, v in cols.items()}
+
+
+@dataclass(frozen=True)
+class Phase:
+    controller: str
+    t_start: float
+    t_end: float
+
+
+def errors_at_cycles(cyc: dict, truth: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(t, e) with e (K, 4): the daemon's η_r minus the interpolated truth η at its cycle times."""
+    t = cyc["t"]
+    order = np.argsort(truth["t"])
+    tt = truth["t"][order]
+    e = np.empty((t.size, 4))
+    for i, (rk, tk) in enumerate(zip(ETA_R, TRUTH, strict=True)):
+        if i == 3:  # unwrap heading before interpolating
+            eta = np.interp(t, tt, np.unwrap(truth[tk][order]))
+            e[:, i] = (cyc[rk] - eta + np.pi) % (2 * np.pi) - np.pi
+        else:
+            e[:, i] = cyc[rk] - np.interp(t, tt, truth[tk][order])
+    return t, e
+
+
+def phase_table(cyc: dict, truth: dict, phases: list[Phase]) -> list[dict]:
+    """Per phase: rms and mean error per axis and rms thrust over the last half of the phase."""
+    t, e = errors_at_cycles(cyc, truth)
+    thrust_cols = [c for c in truth if len(c) == 2 and c[0] == "T" and c[1].isdigit()] or \
+        [c for c in cyc if c.startswith("thrust")]
+    src = truth if thrust_cols and thrust_cols[0] in truth else cyc
+    out = []
+    for ph in phases:
+        half = ph.t_start + 0.5 * (ph.t_end - ph.t_start)
+        w = (t >= half) & (t <= ph.t_end)
+        wt = (src["t"] >= half) & (src["t"] <= ph.t_end)
+        if not np.any(w):
+            out.append({"controller": ph.controller, "t_start": ph.t_start, "t_end": ph.t_end,
+                        "rms_error": None, "mean_error": None, "rms_thrust": None, "samples": 0})
+            continue
+        thr = np.stack([src[c][wt] for c in thrust_cols], axis=1) if thrust_cols else np.zeros((1, 1))
+        out.append({
+            "controller": ph.controller, "t_start": ph.t_start, "t_end": ph.t_end,
+            "rms_error": {a: float(np.sqrt(np.nanmean(e[w, i] ** 2))) for i, a in enumerate(AXES)},
+            "mean_error": {a: float(np.nanmean(e[w, i])) for i, a in enumerate(AXES)},
+            "rms_thrust": float(np.sqrt(np.nanmean(thr ** 2))),
+            "samples": int(np.sum(w)),
+        })
+    return out
+
+
+def format_table(rows: list[dict]) -> str:
+    lines = [f"{'controller':<10} {'t (s)':>13}  {'rms heave (m)':>13} {'mean heave (m)':>14} "
+             f"{'rms surge (m)':>13} {'rms yaw (rad)':>13} {'rms thrust (N)':>14}"]
+    for r in rows:
+        if r["rms_error"] is None:
+            lines.append(f"{r['controller']:<10} {r['t_start']:6.0f}-{r['t_end']:<6.0f}  (no samples)")
+            continue
+        lines.append(f"{r['controller']:<10} {r['t_start']:6.0f}-{r['t_end']:<6.0f}  "
+                     f"{r['rms_error']['heave']:13.4e} {r['mean_error']['heave']:+14.4e} "
+                     f"{r['rms_error']['surge']:13.4e} {r['rms_error']['yaw']:13.4e} {r['rms_thrust']:14.2f}")
+    return "\n".join(lines)
+
+
+def plot_phases(cyc: dict, truth: dict, phases: list[Phase], path: Path, title: str, axis: int = 2) -> Path:
+    """Response with the phases shaded (Figs 15, 17) and the heave force (Figs 16, 18)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = {"pd": "tab:red", "smc": "tab:blue", "ismc": "tab:green"}
+    fig, axs = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    axs[0].plot(cyc["t"], cyc[ETA_R[axis]], "k--", lw=1, label="reference")
+    axs[0].plot(truth["t"], truth[TRUTH[axis]], color="tab:purple", lw=1.1, label="truth")
+    axs[0].set_ylabel(f"{TRUTH[axis]} (m)")
+    if axis == 2:
+        axs[0].invert_yaxis()
+    t, e = errors_at_cycles(cyc, truth)
+    axs[1].plot(t, e[:, axis] * 1000, color="k", lw=0.8)
+    axs[1].set_ylabel("error (mm)")
+    axs[1].axhline(0, color="0.5", lw=0.5)
+    fcol = ("F_u", "F_v", "F_w", "F_r")[axis]
+    axs[2].plot(cyc["t"], cyc[fcol], color="k", lw=0.7)
+    axs[2].set_ylabel(f"{fcol} (N)")
+    axs[2].set_xlabel("time (s)")
+    for ph in phases:
+        for a in axs:
+            a.axvspan(ph.t_start, ph.t_end, color=colors.get(ph.controller, "0.8"), alpha=0.08)
+        axs[0].text(0.5 * (ph.t_start + ph.t_end), 0.02, ph.controller.upper(), ha="center",
+                    transform=axs[0].get_xaxis_transform())
+    axs[0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
