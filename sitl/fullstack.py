@@ -41,6 +41,14 @@ EXPECTED_FAILSAFE = {"dvl_dropout": "dvl_stale", "gyro_dropout": "gyro_stale", "
                      "thruster_dead": "thruster_fault", "can_bus_off": "thruster_fault", "gcs_loss": "gcs_lost"}
 
 
+def _slcan_default() -> bool:
+    """True unless the kernel has vcan0 or AUV_SITL_CAN chooses: then a per-run slcan pty path,
+    so two runs on one machine never share a device (sensor ports are free ones too)."""
+    from sitl.can_link import ENV_VAR, vcan_present
+
+    return not os.environ.get(ENV_VAR) and not vcan_present()
+
+
 def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -111,7 +119,68 @@ def daemon_config(run_dir: Path, ready: dict, gcs_port: int) -> Path:
     return path
 
 
-def fly(gcs, scn, clock, log) -> dict:
+def gain_params(old, new) -> dict[str, float]:
+    """The MAVLink parameters (autopilot.daemon.params names) that turn gain set ``old`` into
+    ``new``."""
+    from autopilot.daemon.params import _VECTOR_GAINS, AXIS_SUFFIX
+
+    out = {}
+    for prefix, ctrl, fld in _VECTOR_GAINS:
+        a, b = getattr(getattr(old, ctrl), fld), getattr(getattr(new, ctrl), fld)
+        for i, sfx in enumerate(AXIS_SUFFIX):
+            if a[i] != b[i]:
+                out[f"{prefix}_{sfx}"] = float(b[i])
+    return out
+
+
+def _pair_path(gcs, name_ksw, name_om, ksw0, om0, ksw1, om1) -> bool:
+    """Move a (k_sw, Ω) pair together in geometric steps: each PARAM_SET is validated alone, and
+    k_sw/Ω is the switching term's linear gain, so changing one far without the other leaves
+    the sampled loop unstable or without margin on the way (the daemon then refuses it)."""
+    import math
+
+    n = max(1, math.ceil(max(abs(math.log(ksw1 / ksw0)), abs(math.log(om1 / om0))) / math.log(2.0)))
+    for j in range(1, n + 1):
+        k = ksw0 * (ksw1 / ksw0) ** (j / n)
+        o = om0 * (om1 / om0) ** (j / n)
+        if j == n:
+            k, o = ksw1, om1
+        if not ((gcs.set_param(name_ksw, k) and gcs.set_param(name_om, o))
+                or (gcs.set_param(name_om, o) and gcs.set_param(name_ksw, k))):
+            return False
+    return True
+
+
+def push_gains(gcs, vehicle, scn, log) -> dict:
+    """Tune the daemon to the scenario's gains over MAVLink, as an engineer would. Each PARAM_SET
+    is validated alone: a refused one (an unstable intermediate set) is retried after the
+    others, and (k_sw, Ω) pairs move together in steps (:func:`_pair_path`)."""
+    old = vehicle.control.gains
+    todo = gain_params(old, scn.gains) if scn.gains is not None else {}
+    done = dict(todo)
+    for _ in range(4):
+        for name, value in list(todo.items()):
+            if name not in todo:
+                continue
+            if "_KSW_" in name and name.replace("_KSW_", "_OMEGA_") in todo:
+                om = name.replace("_KSW_", "_OMEGA_")
+                ctrl, sfx = name.split("_KSW_")
+                i = ("X", "Y", "Z", "YAW").index(sfx)
+                g0 = getattr(old, ctrl.lower())
+                if _pair_path(gcs, name, om, g0.k_sw[i], g0.omega[i], value, todo[om]):
+                    del todo[name], todo[om]
+            elif gcs.set_param(name, value):
+                del todo[name]
+        if not todo:
+            break
+    if todo:
+        raise RuntimeError(f"the daemon refused parameters {todo}: " + "; ".join(gcs.texts[-3:]))
+    if done:
+        log(f"set {len(done)} gain parameter(s) over MAVLink: " + ", ".join(f"{k}={v:g}" for k, v in done.items()))
+    return done
+
+
+def fly(gcs, scn, clock, log, vehicle=None) -> dict:
     """The scenario from the ground station: returns what happened (times are simulated)."""
     from sitl.gcs import ScriptedGcs  # noqa: F401 - the type
 
@@ -120,6 +189,8 @@ def fly(gcs, scn, clock, log) -> dict:
         raise RuntimeError("no HEARTBEAT from the daemon within 30 s")
     phases = list(scn.phases) or []
     first = Mode.parse(phases[0].mode) if phases else Mode.ISMC
+    if vehicle is not None:
+        out["params"] = push_gains(gcs, vehicle, scn, log)
     gcs.wait_until(0.0)
     gcs.set_mode(first)
     if not gcs.arm(60.0):
@@ -170,11 +241,13 @@ def assess_faults(scn, cyc: dict, vehicle) -> list[dict]:
             i0 = idx[0]
             rec["raised_after"] = float(cyc["t"][i0] - f.t)
             thr = [[cyc[f"thrust{k}"][i] for k in range(1, 9)] for i in idx[1:]]
+            armed_thr = [row for i, row in zip(idx[1:], thr, strict=True) if cyc["armed"][i] > 0]
             if str(action) == "disarm":
                 rec["safe_thrust"] = all(all(abs(v) < 1e-9 for v in row) for row in thr)
             elif str(action) == "surface":
-                rec["safe_thrust"] = all(all(abs(v) < 1e-9 for v in row[:6]) and row[6] < 0 and row[7] < 0
-                                         for row in thr)
+                # until the ground station disarms at the end: only the heave pair, pushing up
+                rec["safe_thrust"] = bool(armed_thr) and all(
+                    all(abs(v) < 1e-9 for v in row[:6]) and row[6] < 0 and row[7] < 0 for row in armed_thr)
             elif str(action) == "hold":
                 # hold: no horizontal force (surge thrusters idle) while depth and heading are kept
                 rec["safe_thrust"] = all(abs(row[0]) < 1e-9 and abs(row[1]) < 1e-9 for row in thr) \
@@ -217,7 +290,8 @@ def main(args) -> int:
     try:
         plant = Proc("plant", [sys.executable, "-m", "sitl.plant_process", "--vehicle", str(VEHICLE),
                                "--sitl-config", str(SITL_CONFIG), "--scenario", args.scenario,
-                               "--truth-log", str(run_dir / "truth.csv"),
+                               "--truth-log", str(run_dir / "truth.csv"), "--ports", "auto",
+                               *(["--can", f"slcan:{run_dir / 'slcan'}"] if _slcan_default() else []),
                                "--duration", str(scn.duration + 5.0)], env, run_dir / "plant.log")
         procs.append(plant)
         can_line = plant.wait_line("CAN:", 30)
@@ -234,7 +308,7 @@ def main(args) -> int:
         from sitl.gcs import ScriptedGcs
 
         gcs = ScriptedGcs(f"udpout:127.0.0.1:{gcs_port}", clock, log)
-        flight = fly(gcs, scn, clock, log)
+        flight = fly(gcs, scn, clock, log, vehicle)
     finally:
         if gcs is not None:
             gcs.close()

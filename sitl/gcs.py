@@ -118,6 +118,23 @@ class ScriptedGcs:
         ack = self.command(MAV_CMD_USER_1, PROFILE_KIND[kind], axis, amplitude, rate, period, duration)
         return ack is not None and ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
 
+    def set_param(self, name: str, value: float, timeout: float = 3.0) -> bool:
+        """PARAM_SET; True when the vehicle echoes PARAM_VALUE with the new value."""
+        self.m.mav.param_set_send(1, 1, name.encode(), float(value), mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            msg = self.m.recv_match(type=["PARAM_VALUE", "STATUSTEXT"], blocking=True, timeout=0.1)
+            if msg is None:
+                self.pump(0.0)
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                self._handle(msg)
+                continue
+            pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+            if pid.rstrip("\x00") == name:
+                return abs(msg.param_value - value) <= 1e-6 * max(1.0, abs(value))
+        return False
+
     def current_pose(self) -> tuple[float, float, float, float]:
         x = self.pos.x if self.pos else 0.0
         y = self.pos.y if self.pos else 0.0

@@ -70,6 +70,7 @@ class Autopilot:
         self._gains_error = self._check_gains(self.gains)
         self._events: list[Event] = []
         self._F_lost = None
+        self._thr_bad_since: float | None = None
         self._last_t: float | None = None
         self.cycles = 0
         self.overruns = 0
@@ -162,7 +163,15 @@ class Autopilot:
             if self.sensors[sensor] is not None:
                 s.set(now, name, not fresh[sensor], getattr(sc, name), f"no fresh {sensor} sample")
         if self.thrusters is not None:
-            s.set(now, "thruster_fault", not fresh["thrusters"], sc.thruster_fault, self._thruster_reason(now))
+            # debounced: one failed CAN send (a full adapter buffer) is not a thruster fault; a
+            # fault that lasts thruster_fault_time is
+            if fresh["thrusters"]:
+                self._thr_bad_since = None
+            elif self._thr_bad_since is None:
+                self._thr_bad_since = now
+            bad = self._thr_bad_since is not None and now - self._thr_bad_since >= sc.thruster_fault_time
+            if bad or fresh["thrusters"]:
+                s.set(now, "thruster_fault", bad, sc.thruster_fault, self._thruster_reason(now))
         s.set(now, "depth_exceeded", est.depth_valid and est.eta[2] > sc.depth_limit, sc.depth_exceeded,
               f"depth {est.eta[2]:.1f} m beyond limit {sc.depth_limit:g} m")
         s.set(now, "loop_fault", self.consecutive_overruns >= sc.disarm_on_overruns, sc.loop_fault,

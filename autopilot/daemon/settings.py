@@ -95,6 +95,7 @@ class SafetyConfig:
     setpoint_timeout: float = 1.0
     arm_requires_fresh: tuple[str, ...] = ("dvl", "gyro", "pressure", "thrusters")
     disarm_on_overruns: int = 20  # consecutive overruns → loop_fault
+    thruster_fault_time: float = 0.3  # s a thruster/CAN fault must last before its failsafe
 
     def __post_init__(self):
         if not 0 < self.depth_limit <= 1000:
@@ -107,6 +108,8 @@ class SafetyConfig:
         for s in self.arm_requires_fresh:
             if s not in ("dvl", "gyro", "pressure", "thrusters"):
                 raise ValueError(f"arm_requires_fresh: unknown sensor {s!r}")
+        if not 0 <= self.thruster_fault_time <= 5:
+            raise ValueError("thruster_fault_time must be in [0, 5] s")
         if not 1 <= self.disarm_on_overruns <= 1000:
             raise ValueError("disarm_on_overruns must be in [1, 1000]")
 

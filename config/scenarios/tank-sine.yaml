@@ -14,4 +14,14 @@ axes: [heave]
 seed: 12
 sitl:
   surface: true
-  dvl: {bottom_depth: 5.0}
+  # tank floor (assumed; the paper does not give it); velocity noise of an A50-class DVL at 1-4 m
+  # altitude (a few mm/s; the 0.01 m/s default is a pessimistic open-water figure)
+  dvl: {bottom_depth: 5.0, velocity_noise: 0.003}
+# The tank experiment's heave gains (Section 5.2; printed with index 4, applied to heave, the only
+# axis tested). The orchestrator sets them over MAVLink (PARAM_SET) before arming; the other axes
+# keep the vehicle file's values. PD+NC = ISMC's equivalent control (k_x = k_i/k_d, k_v = k_p/k_d).
+gains:
+  pd: {k_x: [4.0, 4.0, 0.5, 0.5], k_v: [4.0, 4.0, 1.0, 1.0]}
+  smc: {lam: [4.0, 4.0, 1.0, 1.0], k_sw: [5.0, 5.0, 1.0, 1.0], omega: [2.5, 2.5, 0.5, 0.5], switching: tanh}
+  ismc: {k_p: [4.0, 4.0, 1.0, 1.0], k_i: [4.0, 4.0, 0.5, 0.5], k_d: [1.0, 1.0, 1.0, 1.0],
+         k_sw: [5.0, 5.0, 0.5, 0.5], omega: [2.5, 2.5, 0.5, 0.5], switching: tanh}

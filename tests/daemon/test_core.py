@@ -127,7 +127,9 @@ def test_thruster_fault_disarms_and_zeroes(ap, world):
     ap.set_setpoint(Setpoint(z=0.5), "test")
     ap.tick(20)
     world.thrusters.stale = {3}
-    ap.tick(2)
+    ap.tick(2)  # 0.2 s: shorter than thruster_fault_time, still flying
+    assert ap.snapshot().armed
+    ap.tick(3)
     assert not ap.snapshot().armed
     assert np.all(world.thrusters.commands[-1] == 0)
     assert "thruster_fault" in ap.snapshot().failsafes

@@ -1,0 +1,64 @@
+"""The whole stack, hardware-free: plant process + the real daemon + a scripted ground station.
+
+Each run is a real ``auv-sitl run`` at speedup 10 (≈ 25 s wall). The orchestrator always stops
+its child processes; the fixture also kills any left over, even when a test fails.
+"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import ROOT
+
+pytestmark = pytest.mark.slow
+
+
+def run(scenario: str, out, speedup: float = 10.0) -> tuple[int, dict, str]:
+    p = subprocess.run([sys.executable, "-m", "sitl", "run", "--scenario", scenario, "--speedup", str(speedup),
+                        "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    res = json.loads((out / "results.json").read_text()) if (out / "results.json").exists() else {}
+    return p.returncode, res, p.stdout + p.stderr
+
+
+@pytest.fixture(autouse=True)
+def no_leftover_processes(tmp_path):
+    yield
+    # whatever happened, nothing this test started may keep running (its command lines name tmp_path)
+    left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    for pid in left:
+        subprocess.run(["kill", "-9", pid])
+    assert not left, f"processes left running: {left}"
+
+
+def test_tank_step_phases(tmp_path):
+    rc, res, out = run("tank-step", tmp_path)
+    assert rc == 0, out
+    assert res["scenario"] == "tank-step" and res["speedup"] == 10.0
+    assert all(m["accepted"] for m in res["mode_changes"]), res["mode_changes"]
+    ph = {p["controller"]: p for p in res["phases"]}
+    assert list(ph) == ["pd", "smc", "ismc"]
+    mean = {k: v["mean_error"]["heave"] for k, v in ph.items()}
+    rms = {k: v["rms_error"]["heave"] for k, v in ph.items()}
+    # The 2.5 N buoyancy holds PD and SMC above their target (e = z_r − z > 0): with the tank
+    # gains (set over MAVLink) the steady offsets are 2.5 N/(m_w k_x) = 7.8 mm for PD and
+    # Ω·atanh(2.5 N/(m_w k_sw))/λ = 2.0 mm for SMC. ISMC's integral removes it; what remains is
+    # the estimator's own bias (surface-pressure zeroing, latency), well under a millimetre.
+    assert 4e-3 < mean["pd"] < 15e-3, mean
+    assert 0.8e-3 < mean["smc"] < 0.5 * mean["pd"], mean
+    assert abs(mean["ismc"]) < 0.7 * mean["smc"], mean
+    assert all(v < 0.02 for v in rms.values()), rms
+    assert (tmp_path / "tank-step.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("scenario", ["fault-dvl-dropout", "fault-pressure-garbage", "fault-thruster-silent",
+                                      "fault-can-busoff", "fault-gcs-loss"])
+def test_fault_shows_its_failsafe_and_safe_thrust(tmp_path, scenario):
+    rc, res, out = run(scenario, tmp_path)
+    assert res.get("faults"), out
+    for f in res["faults"]:
+        assert f["raised"], (f, out)
+        assert f["raised_after"] < 8.0, f
+        assert f["safe_thrust"], f
+    assert rc == 0, out
