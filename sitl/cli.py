@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--scenario", default="tank-step")
     f.add_argument("--speedup", type=float, default=1.0)
     f.add_argument("--out", default=None)
+    f.add_argument("--no-gcs", action="store_true",
+                   help="no scripted ground station: fly by hand with QGroundControl/MAVProxy on UDP 14550 "
+                        "until Ctrl-C")
     f.set_defaults(func=cmd_run)
     return ap
 

@@ -305,6 +305,13 @@ def main(args) -> int:
         daemon = Proc("daemon", [sys.executable, "-m", "autopilot", "--config", str(cfg_path)], env,
                       run_dir / "daemon.log")
         procs.append(daemon)
+        if getattr(args, "no_gcs", False):
+            log("daemon running: connect QGroundControl or `mavproxy.py --master udpin:127.0.0.1:14550`; "
+                "Ctrl-C to stop")
+            with contextlib.suppress(KeyboardInterrupt):
+                while all(p.p.poll() is None for p in procs):
+                    time.sleep(0.5)
+            return 0
         from sitl.gcs import ScriptedGcs
 
         gcs = ScriptedGcs(f"udpout:127.0.0.1:{gcs_port}", clock, log)
