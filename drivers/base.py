@@ -460,10 +460,16 @@ class SensorDriver(ABC):
                 fut.cancel()
         self._waiters.clear()
         task, self._task = self._task, None
-        if task is not None and not task.done():
+        # Python 3.11's asyncio.wait_for can swallow a cancellation that races with a reply
+        # (the task then goes on polling): cancel again until it is done, but never wait forever.
+        for _ in range(20):
+            if task is None or task.done():
+                break
             task.cancel()
+            await asyncio.wait({task}, timeout=0.25)
+        if task is not None and task.done() and not task.cancelled():
             with contextlib.suppress(asyncio.CancelledError, Exception):
-                await task
+                task.result()
         await self._close_transport()
 
     async def __aenter__(self) -> SensorDriver:

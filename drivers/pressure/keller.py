@@ -430,7 +430,7 @@ class KellerSeries30(SensorDriver):
         initialised = False
         misses = 0
         deadline = loop.time()
-        while True:
+        while not self._closed:  # also ends a poll loop whose cancellation was swallowed
             try:
                 if not initialised:
                     ev = await self.transact(f48_request(o.address))
