@@ -111,6 +111,11 @@ def daemon_config(run_dir: Path, ready: dict, gcs_port: int) -> Path:
     d["log"]["dir"] = str(run_dir / "log")
     d["state_dir"] = str(run_dir / "state")
     eps = list(d.get("mavlink", {}).get("endpoints", []))
+    topside = os.environ.get("AUV_SITL_MAVLINK_PORT")  # where a hand-flown GCS listens (default 14550)
+    if topside:
+        for ep in eps:
+            if ep.get("kind") == "udpout" and str(ep.get("address", "")).startswith("127.0.0.1:"):
+                ep["address"] = f"127.0.0.1:{int(topside)}"
     eps.append({"kind": "udpin", "address": f"127.0.0.1:{gcs_port}", "name": "scripted-gcs"})
     d.setdefault("mavlink", {})["endpoints"] = eps
     d["mavlink"]["tlog"] = str(run_dir / "daemon.tlog")
@@ -306,7 +311,8 @@ def main(args) -> int:
                       run_dir / "daemon.log")
         procs.append(daemon)
         if getattr(args, "no_gcs", False):
-            log("daemon running: connect QGroundControl or `mavproxy.py --master udpin:127.0.0.1:14550`; "
+            port = os.environ.get("AUV_SITL_MAVLINK_PORT", "14550")
+            log(f"daemon running: connect QGroundControl or `mavproxy.py --master udpin:127.0.0.1:{port}`; "
                 "Ctrl-C to stop")
             with contextlib.suppress(KeyboardInterrupt):
                 while all(p.p.poll() is None for p in procs):

@@ -1,0 +1,85 @@
+"""MAVProxy (the real ground station, from PyPI) against the daemon in the full-stack SITL:
+connect, fetch every parameter, switch modes, arm, refuse a bad gain with its reason, disarm."""
+
+import os
+import queue
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from tests.conftest import ROOT
+
+pytestmark = pytest.mark.slow
+pytest.importorskip("MAVProxy", reason="MAVProxy is not installed (pip install mavproxy)")
+
+
+def reader(proc, q):
+    for line in proc.stdout:
+        q.put(line.rstrip("\n"))
+
+
+def expect(q, needle, seen, timeout):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            line = q.get(timeout=0.2)
+        except queue.Empty:
+            continue
+        seen.append(line)
+        if needle in line:
+            return line
+    raise AssertionError(f"MAVProxy never printed {needle!r}; it printed:\n" + "\n".join(seen[-40:]))
+
+
+def test_mavproxy_flies_the_daemon(tmp_path):
+    mavproxy = shutil.which("mavproxy.py")
+    if mavproxy is None:
+        pytest.skip("mavproxy.py is not on PATH")
+    port = "14567"  # not 14550: a person's QGC may be listening there
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "run", "--scenario", "tank-step", "--no-gcs",
+                             "--out", str(tmp_path)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=dict(os.environ, AUV_SITL_MAVLINK_PORT=port))
+    mp = None
+    seen: list[str] = []
+    try:
+        q: queue.Queue = queue.Queue()
+        threading.Thread(target=reader, args=(sitl, q), daemon=True).start()
+        expect(q, "daemon running", seen, 60)
+        mp = subprocess.Popen([mavproxy, "--master", f"udpin:127.0.0.1:{port}", "--nowait"], cwd=tmp_path,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        mq: queue.Queue = queue.Queue()
+        threading.Thread(target=reader, args=(mp, mq), daemon=True).start()
+
+        def send(cmd):
+            mp.stdin.write(cmd + "\n")
+            mp.stdin.flush()
+
+        expect(mq, "Detected vehicle 1:1", seen, 30)
+        assert int(expect(mq, "Received", seen, 30).split()[1]) >= 50  # the full parameter list
+        send("mode 50724864")  # ISMC
+        expect(mq, "DO_SET_MODE: ACCEPTED", seen, 10)
+        send("arm throttle")
+        expect(mq, "COMPONENT_ARM_DISARM: ACCEPTED", seen, 60)
+        expect(mq, "ARMED", seen, 10)
+        send("mode 33947648")  # SMC, in flight
+        expect(mq, "ISMC -> SMC", seen, 10)
+        send("param set ISMC_KI_Z -1")
+        assert "must be > 0" in expect(mq, "param refused: ISMC_KI_Z", seen, 10)
+        send("param show ISMC_KI_Z")
+        assert float(expect(mq, "ISMC_KI_Z ", seen, 10).split()[-1]) == pytest.approx(4.0)  # old value kept
+        send("disarm")
+        expect(mq, "DISARMED", seen, 10)
+    finally:
+        if mp is not None:
+            mp.kill()
+            mp.wait(10)
+        sitl.send_signal(signal.SIGINT)
+        try:
+            sitl.wait(30)
+        except subprocess.TimeoutExpired:
+            sitl.kill()
