@@ -11,6 +11,9 @@ import asyncio
 import time
 
 
+SPIN = 0.0015  # s: the event loop's timers wake up to ~1 ms late (epoll has ms resolution)
+
+
 class Clock:
     """Real time: ``now()`` is time.monotonic(), ``sleep_until`` sleeps on the event loop."""
 
@@ -20,9 +23,15 @@ class Clock:
         return time.monotonic()
 
     async def sleep_until(self, t: float) -> None:
-        dt = t - self.now()
-        if dt > 0:
-            await asyncio.sleep(dt / self.speedup)
+        """Sleep on the event loop until SPIN before ``t``, then the rest with a precise blocking
+        sleep (under 1.5 ms, so the loop is never held longer): a deadline is met to ~0.1 ms
+        instead of the ~1 ms an asyncio timer alone gives."""
+        dt = (t - self.now()) / self.speedup
+        if dt > SPIN:
+            await asyncio.sleep(dt - SPIN)
+        rest = (t - self.now()) / self.speedup
+        if 0 < rest <= SPIN:
+            time.sleep(rest)
 
     def __call__(self) -> float:
         return self.now()
