@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import time
 
-
 SPIN = 0.0015  # s: the event loop's timers wake up to ~1 ms late (epoll has ms resolution)
 
 
@@ -23,9 +22,15 @@ class Clock:
         return time.monotonic()
 
     async def sleep_until(self, t: float) -> None:
-        """Sleep on the event loop until SPIN before ``t``, then the rest with a precise blocking
-        sleep (under 1.5 ms, so the loop is never held longer): a deadline is met to ~0.1 ms
-        instead of the ~1 ms an asyncio timer alone gives."""
+        dt = t - self.now()
+        if dt > 0:
+            await asyncio.sleep(dt / self.speedup)
+
+    async def sleep_until_precise(self, t: float) -> None:
+        """For the control loop's deadlines only: sleep on the event loop until SPIN before
+        ``t``, then the rest with a blocking sleep (at most SPIN once per cycle): a deadline
+        is met to ~0.1 ms instead of the ~1 ms an asyncio timer alone gives. Not for loops
+        that wait often (a blocking sleep each time would starve the other tasks)."""
         dt = (t - self.now()) / self.speedup
         if dt > SPIN:
             await asyncio.sleep(dt - SPIN)
@@ -63,3 +68,5 @@ class ManualClock(Clock):
         if t > self.t:
             self.t = t
         await asyncio.sleep(0)
+
+    sleep_until_precise = sleep_until

@@ -36,7 +36,7 @@ class Schedule:
         self.start = clock.now()
         while not self._stop.is_set():
             deadline = self.start + self.k * self.period
-            await clock.sleep_until(deadline)
+            await clock.sleep_until_precise(deadline)
             if self._stop.is_set():
                 break
             late = clock.now() - deadline
