@@ -179,10 +179,18 @@ def push_gains(gcs, vehicle, scn, log) -> dict:
         if not todo:
             break
     if todo:
-        raise RuntimeError(f"the daemon refused parameters {todo}: " + "; ".join(gcs.texts[-3:]))
+        # The daemon's sampled-loop check refused them (e.g. the paper's Section 5.1 gains with
+        # one sample of delay): say why and fly the vehicle file's gains, which pass it.
+        reason = " ".join(t for t in gcs.texts[-6:] if "refused" in t or "sampled" in t or "boundary" in t)
+        for name, value in gain_params(scn.gains, old).items():
+            gcs.set_param(name, value)
+        log(f"the daemon refused the scenario's gains ({', '.join(todo)}): {reason.strip()}")
+        log("flying the vehicle file's gains instead (docs/gains.md)")
+        return {"requested": "scenario", "flown": "vehicle", "refused": todo, "reason": reason.strip()}
     if done:
         log(f"set {len(done)} gain parameter(s) over MAVLink: " + ", ".join(f"{k}={v:g}" for k, v in done.items()))
-    return done
+    return {"requested": "scenario" if scn.gains is not None else "vehicle",
+            "flown": "scenario" if done else "vehicle", "set": done}
 
 
 def fly(gcs, scn, clock, log, vehicle=None) -> dict:
@@ -195,7 +203,7 @@ def fly(gcs, scn, clock, log, vehicle=None) -> dict:
     phases = list(scn.phases) or []
     first = Mode.parse(phases[0].mode) if phases else Mode.ISMC
     if vehicle is not None:
-        out["params"] = push_gains(gcs, vehicle, scn, log)
+        out["gains"] = push_gains(gcs, vehicle, scn, log)
     gcs.wait_until(0.0)
     gcs.set_mode(first)
     if not gcs.arm(60.0):
@@ -277,16 +285,10 @@ def read_cycle_log(log_dir: Path) -> dict:
     return cyc
 
 
-def main(args) -> int:
-    scn = load_scenario(args.scenario)
-    vehicle = load_vehicle(VEHICLE)
-    speedup = float(args.speedup)
-    run_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix=f"auv-sitl-{scn.name}-"))
+def run_once(scn, scenario_arg: str, vehicle, speedup: float, run_dir: Path, log, no_gcs: bool = False) -> dict:
+    """One flight: start the plant and the daemon, fly ``scn`` (or wait for a person with
+    ``no_gcs``), stop both, and evaluate the logs."""
     run_dir.mkdir(parents=True, exist_ok=True)
-
-    def log(msg):
-        print(msg, flush=True)
-
     epoch = time.monotonic() + STARTUP_MARGIN
     clock = ScaledClock(speedup, epoch)
     env = dict(os.environ, AUV_CLOCK_SPEEDUP=str(speedup), AUV_CLOCK_EPOCH=repr(epoch), PYTHONUNBUFFERED="1")
@@ -294,7 +296,7 @@ def main(args) -> int:
     gcs = None
     try:
         plant = Proc("plant", [sys.executable, "-m", "sitl.plant_process", "--vehicle", str(VEHICLE),
-                               "--sitl-config", str(SITL_CONFIG), "--scenario", args.scenario,
+                               "--sitl-config", str(SITL_CONFIG), "--scenario", scenario_arg,
                                "--truth-log", str(run_dir / "truth.csv"), "--ports", "auto",
                                *(["--can", f"slcan:{run_dir / 'slcan'}"] if _slcan_default() else []),
                                "--duration", str(scn.duration + 5.0)], env, run_dir / "plant.log")
@@ -310,14 +312,14 @@ def main(args) -> int:
         daemon = Proc("daemon", [sys.executable, "-m", "autopilot", "--config", str(cfg_path)], env,
                       run_dir / "daemon.log")
         procs.append(daemon)
-        if getattr(args, "no_gcs", False):
+        if no_gcs:
             port = os.environ.get("AUV_SITL_MAVLINK_PORT", "14550")
             log(f"daemon running: connect QGroundControl or `mavproxy.py --master udpin:127.0.0.1:{port}`; "
                 "Ctrl-C to stop")
             with contextlib.suppress(KeyboardInterrupt):
                 while all(p.p.poll() is None for p in procs):
                     time.sleep(0.5)
-            return 0
+            return {}
         from sitl.gcs import ScriptedGcs
 
         gcs = ScriptedGcs(f"udpout:127.0.0.1:{gcs_port}", clock, log)
@@ -329,25 +331,61 @@ def main(args) -> int:
     cyc = read_cycle_log(run_dir / "log")
     truth = read_csv(run_dir / "truth.csv")
     t_end = min(scn.duration, float(cyc["t"].max()) if cyc.get("t", []).size else 0.0)
-    starts = [(Mode.parse(p.mode).name.lower(), p.t) for p in scn.phases] or [("ismc", 0.0)]
+    starts = [(Mode.parse(p.mode).name.lower(), p.t) for p in scn.phases]
     phases = [Phase(m, t0, (starts[i + 1][1] if i + 1 < len(starts) else t_end)) for i, (m, t0) in enumerate(starts)]
-    rows = phase_table(cyc, truth, phases)
-    overruns = int(cyc["overruns"].max()) if cyc.get("overruns", []).size else 0
-    faults = assess_faults(scn, cyc, vehicle) if scn.faults else []
-    result = {"scenario": scn.name, "speedup": speedup, "can": ready.get("can", ""), "phases": rows,
-              "overruns": overruns, "arm_time": flight.get("arm_time"), "mode_changes": flight["mode_changes"],
-              "faults": faults, "exit_codes": rcs, "run_dir": str(run_dir)}
+    fig = plot_phases(cyc, truth, phases, run_dir / f"{scn.name}.png",
+                      f"{scn.name}: response and control input, speedup {speedup:g}",
+                      axis=_plot_axis(scn))
+    return {"rows": phase_table(cyc, truth, phases), "ready": ready, "flight": flight, "exit_codes": rcs,
+            "overruns": int(cyc["overruns"].max()) if cyc.get("overruns", []).size else 0,
+            "faults": assess_faults(scn, cyc, vehicle) if scn.faults else [], "figure": str(fig)}
+
+
+def _plot_axis(scn) -> int:
+    if scn.reference.kind == "cosine":
+        return scn.reference.axis
+    if scn.reference.kind == "ramp":
+        return int(max(range(4), key=lambda i: abs(scn.reference.rate[i])))
+    return 2
+
+
+def main(args) -> int:
+    from dataclasses import replace
+
+    from sitl.scenario import PhaseSpec
+
+    scn = load_scenario(args.scenario)
+    vehicle = load_vehicle(VEHICLE)
+    speedup = float(args.speedup)
+    run_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix=f"auv-sitl-{scn.name}-"))
+
+    def log(msg):
+        print(msg, flush=True)
+
+    if getattr(args, "no_gcs", False):
+        run_once(scn, args.scenario, vehicle, speedup, run_dir, log, no_gcs=True)
+        return 0
+    if scn.phases:  # one flight with a mode change per phase (the tank experiment)
+        flights = [(scn, run_dir)]
+    else:  # one flight per controller, as in the study
+        flights = [(replace(scn, phases=(PhaseSpec(0.0, m),)), run_dir / m) for m in ("pd", "smc", "ismc")]
+    runs = [run_once(s, args.scenario, vehicle, speedup, d, log) for s, d in flights]
+    rows = [r for run in runs for r in run["rows"]]
+    faults = [f for run in runs for f in run["faults"]]
+    result = {"scenario": scn.name, "speedup": speedup, "can": runs[0]["ready"].get("can", ""), "phases": rows,
+              "overruns": sum(r["overruns"] for r in runs), "faults": faults,
+              "flights": [{"arm_time": r["flight"].get("arm_time"), "mode_changes": r["flight"]["mode_changes"],
+                           "gains": r["flight"].get("gains", {}), "exit_codes": r["exit_codes"],
+                           "figure": r["figure"]} for r in runs],
+              "mode_changes": [m for r in runs for m in r["flight"]["mode_changes"]], "run_dir": str(run_dir)}
     print(format_table(rows))
     for f in faults:
         raised = f"raised after {f['raised_after']:.1f} s" if f["raised"] else "NOT RAISED"
         print(f"fault {f['fault']} at {f['t']:g} s -> {f['failsafe']} ({f['action']}): {raised}, "
               f"thrust {'safe' if f.get('safe_thrust') else 'NOT SAFE'}")
-    print(f"overruns: {overruns}")
-    fig = plot_phases(cyc, truth, phases, run_dir / f"{scn.name}.png",
-                      f"{scn.name}: response and control input, speedup {speedup:g}",
-                      axis=scn.reference.axis if scn.reference.kind == "cosine" else 2)
-    out_dir = Path(args.out) if args.out else run_dir
-    (out_dir / "results.json").write_text(json.dumps(result, indent=2))
-    print(f"wrote {out_dir / 'results.json'} and {fig}")
+    print(f"overruns: {result['overruns']}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "results.json").write_text(json.dumps(result, indent=2))
+    print(f"wrote {run_dir / 'results.json'} and " + ", ".join(r["figure"] for r in runs))
     ok = all(f["raised"] and f.get("safe_thrust") for f in faults)
     return 0 if ok else 1

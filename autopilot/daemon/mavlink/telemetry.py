@@ -186,13 +186,26 @@ def autopilot_version(system_id: int, component_id: int):
                                                0, 0, uid, [0] * 18)
 
 
+def _utf8_chunks(raw: bytes, size: int) -> list[bytes]:
+    """Split UTF-8 bytes into pieces of at most ``size`` bytes, never inside a character (a
+    split 'Ω' or '→' shows as two replacement marks on the ground station)."""
+    out, i = [], 0
+    while i < len(raw):
+        j = min(i + size, len(raw))
+        while j < len(raw) and j > i and (raw[j] & 0xC0) == 0x80:  # j is a continuation byte
+            j -= 1
+        out.append(raw[i:j])
+        i = j
+    return out
+
+
 def statustext(severity: int, text: str) -> list:
     """STATUSTEXT chunks (MAVLink 2: 50 chars each, ``id`` > 0 links the chunks)."""
     raw = text.encode("utf-8", errors="replace")[:50 * 20]
     if len(raw) <= 50:
         return [M.MAVLink_statustext_message(int(severity), raw, 0, 0)]
     statustext.counter = (getattr(statustext, "counter", 0) % 65535) + 1
-    chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)]
+    chunks = _utf8_chunks(raw, 50)
     return [M.MAVLink_statustext_message(int(severity), c, statustext.counter, k) for k, c in enumerate(chunks)]
 
 
