@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from autopilot.config import load_vehicle
-from sitl.montecarlo import simulate_batch
+from sitl.montecarlo import simulate_batch, simulate_many
 from sitl.scenario import load_scenario
 from sitl.study import simulate
 
@@ -31,8 +31,11 @@ def main() -> None:
           f"median {med:.3f} s = {scn.duration / med:,.0f}x  (target >= 1,000x)")
     for m in ("pd", "ismc"):
         res = simulate_batch(v, scn, m, 1000, seed=1)
-        print(f"batch N=1000 {m}: {res.wall_time:.2f} s for {res.simulated:,.0f} vehicle-s = "
-              f"{res.simulated / res.wall_time:,.0f} vehicle-s/s  (target >= 100,000)")
+        print(f"batch N=1000 {m}, one vectorised batch, one core: {res.wall_time:.2f} s for "
+              f"{res.simulated:,.0f} vehicle-s = {res.simulated / res.wall_time:,.0f} vehicle-s/s  (target >= 100,000)")
+        res = simulate_many(v, scn, m, 1000, seed=1, workers=2)
+        print(f"batch N=1000 {m}, 2 chunks of 500 on 2 processes: {res.wall_time:.2f} s = "
+              f"{res.simulated / res.wall_time:,.0f} vehicle-s/s")
 
 
 if __name__ == "__main__":

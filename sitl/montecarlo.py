@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -38,8 +39,48 @@ class BatchResult:
     simulated: float  # vehicle-seconds
 
 
-def simulate_batch(vehicle: VehicleConfig, scn: Scenario, mode: str, n: int, seed: int = 0,
+CHUNK = 500  # vehicles per vectorised batch; the split never depends on the number of workers
+
+
+def _chunk_seeds(seed: int, n: int) -> list[tuple[int, np.random.SeedSequence]]:
+    """(size, seed) of each chunk: vehicle k always lands in the same chunk with the same
+    random stream, so results are the same with 1 or 8 worker processes."""
+    sizes = [min(CHUNK, n - i) for i in range(0, n, CHUNK)]
+    return list(zip(sizes, np.random.SeedSequence(seed).spawn(len(sizes)), strict=True))
+
+
+_JOBS: list = []  # the chunks of a simulate_many call, inherited by forked workers (configs hold
+#                   read-only mappings that do not pickle; only the index crosses the pipe)
+
+
+def _run_chunk(i: int) -> BatchResult:
+    vehicle, scn, mode, n, seq, spread, random_phase = _JOBS[i]
+    return simulate_batch(vehicle, scn, mode, n, seed=seq, spread=spread, random_phase=random_phase)
+
+
+def simulate_many(vehicle: VehicleConfig, scn: Scenario, mode: str, n: int, seed: int = 0, spread: float = 0.2,
+                  random_phase: bool = True, workers: int = 1) -> BatchResult:
+    """``n`` vehicles as vectorised chunks of :data:`CHUNK`, on ``workers`` processes."""
+    _JOBS[:] = [(vehicle, scn, mode, size, seq, spread, random_phase) for size, seq in _chunk_seeds(seed, n)]
+    idx = list(range(len(_JOBS)))
+    wall0 = time.perf_counter()
+    if workers > 1 and len(idx) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("fork").Pool(min(workers, len(idx))) as pool:
+            parts = pool.map(_run_chunk, idx)
+    else:
+        parts = [_run_chunk(i) for i in idx]
+    return BatchResult(np.concatenate([r.rms_error for r in parts], axis=1),
+                       np.concatenate([r.rms_control for r in parts], axis=1),
+                       np.concatenate([r.saturated_fraction for r in parts]),
+                       np.concatenate([r.unstable for r in parts]), time.perf_counter() - wall0,
+                       sum(r.simulated for r in parts))
+
+
+def simulate_batch(vehicle: VehicleConfig, scn: Scenario, mode: str, n: int, seed=0,
                    spread: float = 0.2, random_phase: bool = True) -> BatchResult:
+    """One vectorised batch of ``n`` vehicles; ``seed`` an int or a SeedSequence."""
     p = vehicle.model
     gains = scn.gains or vehicle.control.gains
     bank = ControllerBank(p, gains, vehicle.control.bumpless_tau)
@@ -113,7 +154,7 @@ def summarise(res: BatchResult, axes) -> dict:
 
 def main(vehicle: VehicleConfig, scenario: str, runs: int, seed: int = 0, delay: int | None = None,
          out: Path = Path("out/montecarlo"), spread: float = 0.2, controllers=("pd", "smc", "ismc"),
-         plot: bool = True) -> int:
+         plot: bool = True, workers: int | None = None) -> int:
     if runs < 1:
         print("auv-sitl montecarlo: --runs must be >= 1", file=sys.stderr)
         return 2
@@ -124,7 +165,8 @@ def main(vehicle: VehicleConfig, scenario: str, runs: int, seed: int = 0, delay:
     summary, errors = {}, {}
     for m in controllers:
         print(f"{scn.name}: {m} × {runs} vehicles …", file=sys.stderr, flush=True)
-        res = simulate_batch(vehicle, scn, m, runs, seed=seed, spread=spread)
+        res = simulate_many(vehicle, scn, m, runs, seed=seed, spread=spread,
+                            workers=workers if workers is not None else (os.cpu_count() or 1))
         summary[m] = summarise(res, scn.axes)
         errors[m] = {a: res.rms_error[AXIS_NAMES.index(a)][~res.unstable] for a in scn.axes}
         print(f"  {res.wall_time:.2f} s wall, {summary[m]['vehicle_seconds_per_wall_second']:,.0f} "

@@ -42,3 +42,14 @@ def test_seeds_are_reproducible(vehicle):
     a = simulate_batch(vehicle, scn, "smc", 4, seed=9)
     b = simulate_batch(vehicle, scn, "smc", 4, seed=9)
     np.testing.assert_array_equal(a.rms_error, b.rms_error)
+
+
+def test_results_do_not_depend_on_the_number_of_workers(vehicle):
+    from sitl.montecarlo import simulate_many
+
+    scn = replace(short("study-heave-step"), duration=6.0, steady_state=(3.0, 6.0))
+    one = simulate_many(vehicle, scn, "ismc", 520, seed=4, workers=1)  # chunks of 500 + 20
+    two = simulate_many(vehicle, scn, "ismc", 520, seed=4, workers=2)
+    assert one.rms_error.shape == (4, 520)
+    np.testing.assert_array_equal(one.rms_error, two.rms_error)
+    np.testing.assert_array_equal(one.unstable, two.unstable)
