@@ -195,8 +195,6 @@ def push_gains(gcs, vehicle, scn, log) -> dict:
 
 def fly(gcs, scn, clock, log, vehicle=None) -> dict:
     """The scenario from the ground station: returns what happened (times are simulated)."""
-    from sitl.gcs import ScriptedGcs  # noqa: F401 - the type
-
     out = {"arm_time": None, "mode_changes": [], "refused": []}
     if not gcs.wait_heartbeat(30.0):
         raise RuntimeError("no HEARTBEAT from the daemon within 30 s")
