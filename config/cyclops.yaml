@@ -107,3 +107,4 @@ daemon:                   # the onboard daemon: drivers, estimator, failsafes, l
   state_dir: /var/lib/auv-autopilot
   mavlink:                # to the topside computer on the tether, where QGroundControl listens
     endpoints: [{kind: udpout, address: "192.168.2.1:14550", name: topside}]
+    tlog: "/var/log/auv-autopilot/mav-{time}.tlog"   # every packet in and out, one file per start

@@ -128,3 +128,4 @@ daemon:                   # the onboard daemon: drivers, estimator, failsafes, l
   state_dir: /tmp/auv-sitl/state
   mavlink:                # QGroundControl / MAVProxy on this machine listen on UDP 14550
     endpoints: [{kind: udpout, address: "127.0.0.1:14550", name: topside}]
+    tlog: "/tmp/auv-sitl/log/mav-{time}.tlog"

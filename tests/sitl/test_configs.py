@@ -26,6 +26,7 @@ ALLOWED = {
     "daemon.log.dir",
     "daemon.state_dir",
     "daemon.mavlink.endpoints",
+    "daemon.mavlink.tlog",  # a path
 }
 
 

@@ -16,10 +16,11 @@ log = logging.getLogger(__name__)
 
 
 class TlogWriter:
-    """Append packets to ``path`` (created with its directory)."""
+    """Append packets to ``path`` (created with its directory). ``{time}`` in the path becomes
+    the start time (``YYYYmmdd-HHMMSS``): one file per daemon start, as ground stations keep."""
 
     def __init__(self, path: str | Path, maxsize: int = 10_000, flush_interval: float = 1.0):
-        self.path = Path(path)
+        self.path = Path(str(path).replace("{time}", time.strftime("%Y%m%d-%H%M%S")))
         self._q: queue.Queue = queue.Queue(maxsize=maxsize)
         self.flush_interval = flush_interval
         self.dropped = 0
