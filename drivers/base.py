@@ -481,9 +481,15 @@ class SensorDriver(ABC):
 
     # -- for subclasses -----------------------------------------------------------------------
 
-    @abstractmethod
     async def _open_transport(self) -> Transport:
-        """Open and return the byte transport (raise :class:`TransportError` on failure)."""
+        """Open and return the byte transport (raise :class:`TransportError` on failure).
+
+        The default opens what the options describe (:class:`SerialOptions` and
+        :class:`TcpOptions` know how); override for anything else."""
+        opener = getattr(self.options, "open_transport", None)
+        if opener is None:
+            raise NotImplementedError(f"{type(self).__name__}: options do not say how to open a transport")
+        return await opener()
 
     @abstractmethod
     async def _session(self, transport: Transport) -> None:
@@ -622,7 +628,11 @@ class StreamDriver(SensorDriver):
             self._after_feed()
 
     def _after_feed(self) -> None:
-        """Hook run after each feed (e.g. to match command responses)."""
+        """Run after each feed: hand the parser's command responses (a ``responses`` deque, for
+        parsers that have one) to the waiting requests. Override for more."""
+        responses = getattr(self.parser, "responses", None)
+        while responses:
+            self._deliver(responses.popleft())
 
 
 # --------------------------------------------------------------------------------------------

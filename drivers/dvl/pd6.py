@@ -41,7 +41,6 @@ from typing import Literal
 from drivers.base import LineParser, Sample, SerialOptions, StreamDriver
 from drivers.errors import DriverConfigError
 from drivers.samples import PositionSample, VelocitySample
-from drivers.transport import Transport
 
 __all__ = ["Pd6Dvl", "Pd6Options", "Pd6Parser", "encode_pd6"]
 
@@ -235,5 +234,3 @@ class Pd6Dvl(StreamDriver):
         o = self.options
         return Pd6Parser(o.frame, o.vertical, o.max_bd_age, o.max_buffer, self.stats)
 
-    async def _open_transport(self) -> Transport:
-        return await self.options.open_transport()

@@ -28,7 +28,6 @@ from typing import Any
 
 from drivers.base import LineParser, Sample, StreamDriver, TcpOptions
 from drivers.samples import PositionSample, VelocitySample
-from drivers.transport import Transport
 
 __all__ = [
     "WaterLinkedJsonDvl",
@@ -290,13 +289,6 @@ class WaterLinkedJsonDvl(StreamDriver):
 
     def _make_parser(self) -> WaterLinkedJsonParser:
         return WaterLinkedJsonParser(self.options.max_buffer, self.stats)
-
-    async def _open_transport(self) -> Transport:
-        return await self.options.open_transport()
-
-    def _after_feed(self) -> None:
-        while self.parser.responses:
-            self._deliver(self.parser.responses.popleft())
 
     async def command(
         self, command: str, parameters: Mapping[str, Any] | None = None, timeout: float = 1.0

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 from drivers.base import LineParser, Sample, SerialOptions, StreamDriver
 from drivers.samples import PositionSample, VelocitySample
-from drivers.transport import Transport
 
 __all__ = [
     "WaterLinkedSerialDvl",
@@ -280,13 +279,6 @@ class WaterLinkedSerialDvl(StreamDriver):
 
     def _make_parser(self) -> WaterLinkedSerialParser:
         return WaterLinkedSerialParser(self.options.max_buffer, self.stats)
-
-    async def _open_transport(self) -> Transport:
-        return await self.options.open_transport()
-
-    def _after_feed(self) -> None:
-        while self.parser.responses:
-            self._deliver(self.parser.responses.popleft())
 
     async def reset_dead_reckoning(self, timeout: float = 1.0) -> bool:
         """Send ``wcr``; True on ack (``wra``), False on nak (``wrn``).

@@ -230,9 +230,6 @@ class KvhDsp1760(StreamDriver):
             o.rotfmt, o.rotunits, o.rate_hz, o.axis, o.sign, o.temp_c100, o.max_buffer, self.stats
         )
 
-    async def _open_transport(self) -> Transport:
-        return await self.options.open_transport()
-
     def config_commands(self) -> bytes:
         """The ASCII configuration block sent when ``configure`` is set."""
         o = self.options

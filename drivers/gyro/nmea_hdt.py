@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 from drivers.base import LineParser, Sample, SerialOptions, StreamDriver
 from drivers.samples import GyroSample
-from drivers.transport import Transport
 
 __all__ = ["NmeaHdtGyro", "NmeaHdtOptions", "NmeaHdtParser", "encode_hdt", "nmea_checksum"]
 
@@ -160,5 +159,3 @@ class NmeaHdtGyro(StreamDriver):
         o = self.options
         return NmeaHdtParser(o.derive_rate, o.max_dt, o.require_checksum, o.max_buffer, self.stats)
 
-    async def _open_transport(self) -> Transport:
-        return await self.options.open_transport()

@@ -382,9 +382,6 @@ class KellerSeries30(SensorDriver):
             o.address, o.pressure_channel, o.temperature_channel, o.pressure_offset, o.max_buffer, self.stats
         )
 
-    async def _open_transport(self) -> Transport:
-        return await self.options.open_transport()
-
     async def _session(self, transport: Transport) -> None:
         self.parser.reset()
         tasks = [asyncio.create_task(self._pump(transport)), asyncio.create_task(self._poll())]
