@@ -51,6 +51,9 @@ class EscStatus:
         ESC index the status came from.
     source_node_id : int
         DroneCAN node id of the ESC.
+    seq : int
+        Statuses received from this ESC since the bus opened, this one included (0: not counted);
+        health compares it with its siblings' (a silent ESC among reporting ones).
     """
 
     t: float
@@ -62,6 +65,7 @@ class EscStatus:
     power_rating_pct: int = 0
     esc_index: int = -1
     source_node_id: int = 0
+    seq: int = 0
 
 
 @dataclass(frozen=True, slots=True)

@@ -476,6 +476,7 @@ class DroneCanThrusters(Thrusters):
         if thruster is None:
             self._stats.unknown_esc += 1
             return 0
+        prev = self._status[thruster]
         self._status[thruster] = EscStatus(
             t=self._clock(),
             rpm=status.rpm,
@@ -486,6 +487,7 @@ class DroneCanThrusters(Thrusters):
             power_rating_pct=status.power_rating_pct,
             esc_index=status.esc_index,
             source_node_id=transfer.source_node_id,
+            seq=(prev.seq if prev is not None else 0) + 1,
         )
         return 1
 

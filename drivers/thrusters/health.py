@@ -3,7 +3,13 @@
 A thruster is judged every control cycle from what its ESC last reported and what we last
 commanded it. It is *bad* when any of these holds (the reason names the first one found):
 
-- ``silent``: no status younger than the status timeout;
+- ``silent``: no status younger than the status timeout; or, sooner, its status is older than
+  ``SILENT_PERIODS − ½`` of its own report periods (measured from its statuses' ``seq``) while at
+  least ``SIBLING_QUORUM`` of the other ESCs on the bus each delivered ``SILENT_PERIODS`` statuses
+  since its last one. The ESCs share one bus and one reader, and a bus delivers in order: fresh
+  statuses of its siblings prove the reader is running, so this needs no floor for a sped-up or
+  loaded clock. When they all go quiet it is the reader or the bus, and only the timeout (with
+  its floor, ``min_timeout``) judges;
 - ``over-current``: current above ``max_current_A``;
 - ``over-temperature``: temperature above ``max_temperature_c``;
 - ``errors``: the ESC's ``error_count`` grew faster than ``max_error_rate`` per second over the
@@ -17,21 +23,24 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   period, our own scheduling), so the band is taken over the command history of
   ``[st.t − L, now]``, ``L = min(max(status_latency_s, min_timeout), timeout)``: a healthy ESC
   is never judged on a command it had not received yet, and a stuck one still leaves the band
-  at most ``L`` after the command moved away from it (it fails ``fault_time_s`` later).
+  at most ``L`` after the command moved away from it (it fails ``fault_time_s`` later). Unlike
+  silence, ``L`` keeps the floor of a sped-up clock (``min_timeout``): a plant that runs behind
+  the clock still delivers every status, only later, and nothing on the bus shows how late.
 - ``rpm frozen``: the reported rpm stays flat while the command moves. A rotor stuck at its last
   command passes the band check as long as the command only chatters around that speed, which
   with a sliding-mode law near its limits it does for seconds. Over ``W = L + FROZEN_SPAN_S``:
   when the commanded speed and its lagged expected speed (the slowest accepted spin-up,
-  ``rpm_tau_s``) over ``[now − W, now − L]`` (and after the oldest status judged) both span at
-  least ``FROZEN_MIN·max_rpm``, the statuses of ``[now − W, now]`` (which reflect those
-  commands, whatever their latency up to ``L``) must span at least ``FROZEN_RATIO`` of that; a
+  ``rpm_tau_s``) over ``[t − W, t − L]`` (``t`` the newest status; after the oldest status
+  judged) both span at least ``FROZEN_MIN·max_rpm``, the statuses of ``[t − W, t]`` (which
+  reflect those commands, whatever their latency up to ``L``) must span at least ``FROZEN_RATIO`` of that; a
   rotor that follows with any lag up to ``rpm_tau_s`` spans about all of it. A rotor that stands
   (below ``FROZEN_MIN/2·max_rpm``: a command chattering inside the ESC's dead band) is not judged.
 
 A thruster fails when it has been bad for ``fault_time_s`` (silence counts at once: its timeout
-is its debounce) and rejoins when it has been good for ``rejoin_time_s``. While it is out, "good"
-is stricter for the rpm (``RECOVER_TOLERANCE`` of ``rpm_tolerance``: a rotor stuck at a low
-speed does not pass for an idle one), and each new failure doubles its rejoin time (no flapping).
+or its missing periods are its debounce) and rejoins when it has been good for
+``rejoin_time_s``. While it is out, "good" is stricter for the rpm (``RECOVER_TOLERANCE`` of
+``rpm_tolerance``: a rotor stuck at a low speed does not pass for an idle one), and each new
+failure doubles its rejoin time (no flapping).
 """
 
 from __future__ import annotations
@@ -49,6 +58,8 @@ FROZEN_MIN = 0.1  # the expected speed must sweep at least this fraction of max_
 FROZEN_RATIO = 0.25  # ... and the reported rpm at least this fraction of that sweep
 RECOVER_TOLERANCE = 0.1  # of rpm_tolerance while out: 133 rpm of 3800 at 0.35 (a quarter, 332 rpm,
 # let a rotor stuck at 292 rpm pass for idle and rejoin, over and over, in a full-stack flight)
+SILENT_PERIODS = 3  # report periods a status may be missing while the siblings report
+SIBLING_QUORUM = 0.5  # fraction of the other ESCs that must prove the reader runs
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,6 +111,11 @@ class _Track:
     failures: int = 0
     band: deque = None  # (t, lo, hi, command, expected) rpm per update: the history a status may reflect
     rpms: deque = None  # (t, rpm) of the distinct statuses of the frozen check's window
+    st_t: float | None = None  # receive time of the last status counted
+    st_seq: int = 0  # its seq
+    count: int = 0  # statuses counted (seq steps; 1 per new status without seq)
+    period: float | None = None  # its report period, s (mean of recent statuses)
+    snap: tuple | None = None  # every ESC's count when this one's last status was counted
 
 
 class HealthMonitor:
@@ -121,7 +137,7 @@ class HealthMonitor:
             Time on the clock the statuses are stamped with, s.
         status : sequence of EscStatus or None
             Latest status per thruster (attributes ``t``, ``rpm``, ``current``,
-            ``temperature_c``, ``error_count``).
+            ``temperature_c``, ``error_count``; ``seq`` if the driver counts them).
         commands : sequence of float
             Normalised command last sent per thruster, in [-1, 1].
         min_timeout : float
@@ -130,9 +146,9 @@ class HealthMonitor:
         lim = self.limits
         timeout = max(lim.status_timeout_s, min_timeout)
         latency = min(max(lim.status_latency_s, min_timeout), timeout)
-        out = []
-        for i, tr in enumerate(self._tracks):
-            st = status[i]
+        tracks = self._tracks
+        new = []
+        for i, tr in enumerate(tracks):
             u = float(commands[i]) if i < len(commands) else 0.0
             dt = 0.0 if tr.t_last is None else max(0.0, now - tr.t_last)
             tr.t_last = now
@@ -140,10 +156,39 @@ class HealthMonitor:
             tr.rpm_command = lim.max_rpm * u
             tr.rpm_expected += (tr.rpm_command - tr.rpm_expected) * a
             self._remember(now, tr, max(timeout, FROZEN_SPAN_S) + latency)
-            reason = self._judge(now, st, tr, timeout, latency)
+            if self._count(status[i], tr, timeout):
+                new.append(i)
+        counts = tuple(tr.count for tr in tracks)
+        for i in new:
+            tracks[i].snap = counts
+        out = []
+        for i, tr in enumerate(tracks):
+            st = status[i]
+            reason = self._judge(now, i, st, tr, timeout, latency, counts)
             self._debounce(now, tr, reason)
             out.append(ThrusterHealth(tr.ok, tr.reason, tr.since))
         return tuple(out)
+
+    @staticmethod
+    def _count(st, tr: _Track, timeout: float) -> bool:
+        """Count a new status (its ``seq`` steps, or 1) and its report period; True if new."""
+        if st is None or st.t == tr.st_t:
+            return False
+        seq = int(getattr(st, "seq", 0))
+        n = seq - tr.st_seq if seq > tr.st_seq else 1
+        if tr.st_t is not None and 0.0 < st.t - tr.st_t <= timeout:
+            sample = (st.t - tr.st_t) / n
+            tr.period = sample if tr.period is None else tr.period + 0.2 * (sample - tr.period)
+        tr.st_t, tr.st_seq, tr.count = st.t, seq, tr.count + n
+        return True
+
+    @staticmethod
+    def _sibling_silent(now: float, me: int, st, tr: _Track, counts: tuple) -> bool:
+        """Missing for SILENT_PERIODS of its periods while a quorum of its siblings reported."""
+        if tr.period is None or tr.snap is None or now - st.t < (SILENT_PERIODS - 0.5) * tr.period:
+            return False
+        proved = sum(1 for j, c in enumerate(counts) if j != me and c - tr.snap[j] >= SILENT_PERIODS)
+        return proved >= max(1, math.ceil(SIBLING_QUORUM * (len(counts) - 1)))
 
     @staticmethod
     def _remember(now: float, tr: _Track, keep: float) -> None:
@@ -173,15 +218,16 @@ class HealthMonitor:
         q = tr.rpms
         if not q or q[-1][0] != st.t:
             q.append((st.t, st.rpm))
-        while q and q[0][0] < now - w:
+        # the window ends at the newest status, not now: a status that has not come yet shows nothing
+        while q and q[0][0] < st.t - w:
             q.popleft()
         if len(q) < 3 or q[-1][0] - q[0][0] < 0.5 * FROZEN_SPAN_S:
             return ""  # too few statuses over the window to tell
-        start = max(now - w, q[0][0])  # no command older than the oldest status judged
+        start = max(st.t - w, q[0][0])  # no command older than the oldest status judged
         c_lo = e_lo = math.inf
         c_hi = e_hi = -math.inf
         for t, _, _, c, e in reversed(tr.band):
-            if t <= now - latency:
+            if t <= st.t - latency:  # what the newest status reflects, whatever its latency up to L
                 c_lo, c_hi, e_lo, e_hi = min(c_lo, c), max(c_hi, c), min(e_lo, e), max(e_hi, e)
             if t <= start:
                 break
@@ -195,9 +241,9 @@ class HealthMonitor:
             return ""  # it follows; or it stands (the ESC's dead band; a rotor stuck there pushes ~nothing)
         return f"rpm frozen at {st.rpm} while the command swept {e_lo:.0f}..{e_hi:.0f}"
 
-    def _judge(self, now: float, st, tr: _Track, timeout: float, latency: float) -> str:
+    def _judge(self, now: float, i: int, st, tr: _Track, timeout: float, latency: float, counts: tuple) -> str:
         lim = self.limits
-        if st is None or now - st.t > timeout:
+        if st is None or now - st.t > timeout or self._sibling_silent(now, i, st, tr, counts):
             return "silent"
         if st.current > lim.max_current_A:
             return f"over-current {st.current:.1f} A"
@@ -211,12 +257,18 @@ class HealthMonitor:
         span = q[-1][0] - q[0][0]
         if span > 0 and (q[-1][1] - q[0][1]) / max(span, 0.5) > lim.max_error_rate:
             return f"ESC errors +{q[-1][1] - q[0][1]}"
+        if lim.max_rpm <= 0:
+            return ""
+        # frozen first: its window must see every status (it was fed only after a passing band check)
+        frozen = self._frozen(now, st, tr, latency)
+        if frozen:
+            return frozen
         lo, hi = self._band(tr, st.t - latency)
         off = max(lo - st.rpm, st.rpm - hi, 0.0)
         tol = lim.rpm_tolerance * (1.0 if tr.ok else RECOVER_TOLERANCE)
-        if lim.max_rpm > 0 and off > tol * lim.max_rpm:
+        if off > tol * lim.max_rpm:
             return f"rpm {st.rpm} does not follow the command ({lo:.0f}..{hi:.0f} expected)"
-        return self._frozen(now, st, tr, latency) if lim.max_rpm > 0 else ""
+        return ""
 
     def _debounce(self, now: float, tr: _Track, reason: str) -> None:
         lim = self.limits

@@ -351,3 +351,17 @@ def test_a_garbled_slcan_line_is_a_bad_frame_not_a_crash(channel):
             assert decoded > 0 and drv.bus_ok  # the frames after the garbled line are read
     finally:
         emu_bus.shutdown()
+
+
+def test_each_esc_status_is_counted_in_its_seq():
+    """health compares an ESC's status count with its siblings' (a silent one among reporting ones)."""
+    spy = SpyBus()
+    drv = DroneCanThrusters("thr", {"heartbeat_period_s": 0.0})
+    drv.attach_bus(spy)
+    for tid in range(3):
+        frames = encode_esc_status(codec.EscStatusMessage(0, 16.0, 1.0, 300.0, 100, 5, 2), 22, tid)
+        spy.rx += [can.Message(arbitration_id=f.can_id, is_extended_id=True, data=f.data) for f in frames]
+    frames = encode_esc_status(codec.EscStatusMessage(0, 16.0, 1.0, 300.0, 100, 5, 4), 24, 0)
+    spy.rx += [can.Message(arbitration_id=f.can_id, is_extended_id=True, data=f.data) for f in frames]
+    assert drv.poll() == 4
+    assert drv.status()[2].seq == 3 and drv.status()[4].seq == 1 and drv.status()[0] is None

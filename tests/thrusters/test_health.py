@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 
 from drivers.thrusters.base import EscStatus
-from drivers.thrusters.health import FROZEN_SPAN_S, HealthLimits, HealthMonitor
+from drivers.thrusters.health import FROZEN_SPAN_S, SILENT_PERIODS, HealthLimits, HealthMonitor
 
 LIM = HealthLimits(
     status_timeout_s=0.5,
@@ -49,12 +49,26 @@ def test_healthy_thrusters_stay_ok(mon):
     assert all(x.ok for x in h)
 
 
-def test_silence_fails_at_the_status_timeout(mon):
-    h, _ = run(mon, 2.1, 2.45, lambda t: good(2.0))  # status from t = 2.0 only
-    assert h[0].ok  # 0.45 s old: still within the timeout
-    h, _ = run(mon, 2.6, 2.6, lambda t: good(2.0))
+def test_silence_of_every_esc_fails_at_the_status_timeout(mon):
+    """All quiet at once (the reader or the bus): no sibling proves anything, the timeout judges."""
+    for t in (2.1, 2.2, 2.3, 2.4):
+        h = mon.update(t, [good(2.0)] * 8, [0.0] * 8)
+        assert all(x.ok for x in h), t  # 0.4 s old: still within the timeout
+    h = mon.update(2.6, [good(2.0)] * 8, [0.0] * 8)
     assert not h[0].ok and h[0].reason == "silent" and h[0].since == pytest.approx(2.6)
-    assert all(x.ok for x in h[1:])
+
+
+def test_one_silent_esc_among_reporting_siblings_fails_after_its_missing_periods():
+    """Its siblings' statuses keep arriving: silent after SILENT_PERIODS of its 0.1 s periods,
+    long before the 0.5 s timeout (and its floor: min_timeout)."""
+    m = HealthMonitor(8, LIM)
+    for k in range(21):
+        m.update(k / 10, [good(k / 10)] * 8, [0.0] * 8, 5.0)
+    for k in range(21, 20 + SILENT_PERIODS):
+        h = m.update(k / 10, [good(2.0)] + [good(k / 10)] * 7, [0.0] * 8, 5.0)
+        assert h[0].ok, k
+    h = m.update(2.0 + SILENT_PERIODS / 10, [good(2.0)] + [good(2.0 + SILENT_PERIODS / 10)] * 7, [0.0] * 8, 5.0)
+    assert not h[0].ok and h[0].reason == "silent" and all(x.ok for x in h[1:])
 
 
 @pytest.mark.parametrize(
@@ -225,3 +239,92 @@ def test_a_rotor_standing_in_the_dead_band_under_a_chattering_command_is_not_fro
         h = m.update(t, [good(t, 0.0)] * 8, [u] * 8)
         assert all(x.ok for x in h), (t, h[0])
         t += 0.1
+
+
+def _bus(seed, n_polls, dead=None, stall_every=0, split_every=0, behind=0):
+    """Eight ESCs at 20 Hz on one in-order bus, read every 0.1 s (a sped-up clock: min_timeout 1 s).
+    ``dead``: (thruster, t) it stops; ``stall_every``: the reader misses that many polls in a row
+    now and then, then drains the backlog at once; ``split_every``: now and then a poll drains only
+    the frames of ESCs 0-3 (the rest come with the next). Yields (t, statuses, failed)."""
+    import random
+
+    rng = random.Random(seed)
+    m = HealthMonitor(8, LIM)
+    seq = [0] * 8
+    last = [None] * 8
+    pending = []  # (emit t, esc) in bus order
+    t_emit = 0.0
+    for k in range(n_polls):
+        t = k * 0.1
+        while t_emit <= t + 1e-9:
+            for e in range(8):
+                if dead is None or e != dead[0] or t_emit < dead[1]:
+                    pending.append((t_emit, e))
+            t_emit += 0.05
+        if k and stall_every and rng.random() < 1.0 / stall_every:
+            continue  # the reader did not run: the frames wait on the bus
+        take = pending
+        if k and split_every and rng.random() < 1.0 / split_every:
+            cut = next((n for n, (_, e) in enumerate(pending) if e >= 4), len(pending))
+            take = pending[:cut]
+        for _, e in take:
+            seq[e] += 1
+            last[e] = EscStatus(t=t, rpm=0, voltage=16.0, current=1.0, temperature_c=20.0, error_count=0, seq=seq[e])
+        del pending[: len(take)]
+        yield t, m.update(t, last, [0.0] * 8, 1.0)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_reader_that_stalls_or_drains_part_of_the_bus_fails_no_esc(seed):
+    """The siblings' statuses prove the reader runs only as far as it has read: a stalled reader
+    (all quiet, then the backlog at once) and a partial drain (the next poll brings the rest) are
+    no silent ESC, on a sped-up clock whose floor no longer covers them."""
+    for t, h in _bus(seed, 600, stall_every=5, split_every=4):
+        assert all(x.ok for x in h), (t, h)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_dead_esc_among_reporting_siblings_fails_long_before_the_floor(seed):
+    """Dead at 30 s on a sped-up clock (min_timeout 1 s: the timeout alone would take 1 s): silent
+    once a quorum of siblings has SILENT_PERIODS newer statuses (two polls; partial drains delay
+    it by one poll each), the others never."""
+    failed_at = None
+    for t, h in _bus(seed, 400, dead=(3, 30.0), split_every=4):
+        assert all(x.ok for i, x in enumerate(h) if i != 3), (t, h)
+        if failed_at is None and not h[3].ok:
+            failed_at = t
+            assert h[3].reason == "silent"
+    assert failed_at is not None and 30.0 < failed_at <= 30.0 + 0.5 + 1e-9
+
+
+def test_a_late_status_under_a_chattering_command_is_not_frozen():
+    """Healthy ESCs one cycle behind the command; now and then a poll brings no status and the
+    next brings it one cycle older still. The frozen window ends at the newest status, not now:
+    no fault (with a window ending at now, a healthy surge pair was failed as "rpm frozen" in a
+    full-stack flight: the commands of the cycle no status had reflected yet counted as swept)."""
+    m, dt = HealthMonitor(8, LIM), 0.1
+    last = [None] * 8
+    for k in range(300):
+        t = k * dt
+        if k % 7 != 3:  # every 7th poll brings nothing
+            late = 2 if k % 7 == 4 else 1  # ... and the next one a status one cycle older
+            last = [good(t, chatter((k - late) * dt, 1))] * 8
+        h = m.update(t, last, [chatter(t, 1)] * 8)
+        assert all(x.ok for x in h), (t, h[0])
+
+
+def test_a_frozen_rpm_is_judged_on_every_status_even_while_it_leaves_the_band():
+    """Stuck at -0.2 while the command sits at 0.6 for three cycles, then dips to -0.2 for one: the
+    band check fails, passes, fails; the frozen check sees every status (it is judged first) and
+    the thruster fails within the frozen window and the fault time."""
+    m, dt = HealthMonitor(8, LIM), 0.1
+    failed_at = None
+    for k in range(80):
+        t = k * dt
+        u = -0.2 if k % 4 == 3 else 0.6
+        prev = -0.2 if (k - 1) % 4 == 3 else 0.6
+        h = m.update(t, [good(t, -0.2 if t >= 2.0 else prev)] + [good(t, prev)] * 7, [u] * 8)
+        assert all(x.ok for x in h[1:]), (t, h[1])
+        if failed_at is None and not h[0].ok:
+            failed_at = t
+    assert failed_at is not None and failed_at <= 2.0 + LIM.status_latency_s + FROZEN_SPAN_S + LIM.fault_time_s + 0.2
