@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -55,6 +56,7 @@ MIN_REDUCED_SPEEDUP = 1.0
 MAX_REDUCTIONS = 2
 """Then the run fails with the reason (a machine this loaded shows something else than lag: e.g.
 both ends of the slcan pty blocked on full buffers), instead of flying ever slower for ever longer."""
+ABORTED = "aborted"  # where the attempts flown again at a lower speedup keep their files
 EXPECTED_FAILSAFE = {
     "dvl_dropout": "dvl_stale",
     "gyro_dropout": "gyro_stale",
@@ -209,11 +211,19 @@ class Watch:
             )
 
 
-def daemon_config(run_dir: Path, ready: dict, gcs_port: int) -> Path:
+def daemon_config(run_dir: Path, ready: dict, gcs_port: int, thruster_tau_s: float = 0.0) -> Path:
     """config/sitl.yaml with this run's paths, the plant's ports and CAN channel, and an extra
-    MAVLink endpoint for the scripted ground station (QGC's udpout 14550 stays)."""
+    MAVLink endpoint for the scripted ground station (QGC's udpout 14550 stays).
+
+    ``thruster_tau_s``: the plant's thruster spin-up (the scenario's ``sitl.escs.spinup_tau_s``,
+    s): the daemon is told it as ``control.thruster_tau_s`` (the sampled-loop check's thruster
+    lag) and its thruster health accepts a spin-up up to twice it (``rpm_tau_s``), as a vehicle
+    file would say of its own thrusters. 0 (instant thrusters) leaves the file's values."""
     data = yaml.safe_load(SITL_CONFIG.read_text())
     d = data["daemon"]
+    if thruster_tau_s > 0.0:
+        data.setdefault("control", {})["thruster_tau_s"] = float(thruster_tau_s)
+        d["thrusters"].setdefault("options", {})["rpm_tau_s"] = 2.0 * float(thruster_tau_s)
     for kind, opts in ready.get("daemon_options", {}).get("sensors", {}).items():
         d["sensors"][kind]["options"].update(opts)
     d["thrusters"]["options"].update(ready.get("daemon_options", {}).get("thrusters", {}))
@@ -389,6 +399,8 @@ def spurious_failsafes(cyc: dict, t_first_fault: float | None) -> list[dict]:
 
 def read_cycle_log(log_dir: Path) -> dict:
     files = sorted(log_dir.glob("cycles-*.csv"))
+    if not files:
+        return {}
     cyc = read_csv(files)
     import csv
 
@@ -458,7 +470,7 @@ def launch(scn, scenario_arg: str, speedup: float, run_dir: Path, log, extra_pla
         ready = json.loads(ready_line.split(" ", 2)[2])
         log(f"{can_line}   (scenario {scn.name}, speedup {speedup:g}, run dir {run_dir})")
         gcs_port = free_udp_port()
-        cfg_path = daemon_config(run_dir, ready, gcs_port)
+        cfg_path = daemon_config(run_dir, ready, gcs_port, scn.sitl.escs.spinup_tau_s)
         surface_zero(scn, run_dir / "state")
         daemon = Proc(
             "daemon", [sys.executable, "-m", "autopilot", "--config", str(cfg_path)], env, run_dir / "daemon.log"
@@ -569,8 +581,31 @@ def fly_reducing(
             if lower >= speedup or len(reductions) >= MAX_REDUCTIONS:
                 raise
             log(f"auv-sitl: {exc}; flying it again at speedup {lower:g}")
-            reductions.append({"from": speedup, "to": lower, "reason": exc.reason})
+            # the attempt that did not fly is reported apart: its logs must not count as the flight's
+            dest = archive_attempt(run_dir, len(reductions) + 1, speedup)
+            t_fault = min((f.t for f in scn.faults), default=None) if scn is not None else None
+            reductions.append(
+                {
+                    "from": speedup,
+                    "to": lower,
+                    "reason": exc.reason,
+                    "spurious_failsafes": spurious_failsafes(read_cycle_log(dest / "log"), t_fault),
+                    "run_dir": str(dest),
+                }
+            )
             speedup = lower
+
+
+def archive_attempt(run_dir: Path, n: int, speedup: float) -> Path:
+    """Move the files of attempt ``n`` (flown at ``speedup``, aborted) out of ``run_dir`` into
+    ``run_dir/aborted/<n>-speedup-<speedup>``: the attempt flown again in ``run_dir`` then reads
+    only its own logs (its cycle log would else be read with the aborted one's)."""
+    dest = run_dir / ABORTED / f"{n}-speedup-{speedup:g}"
+    dest.mkdir(parents=True, exist_ok=True)
+    for p in sorted(run_dir.iterdir()):
+        if p.name != ABORTED:
+            shutil.move(str(p), str(dest / p.name))
+    return dest
 
 
 def _plot_axis(scn) -> int:
@@ -661,6 +696,7 @@ def main(args) -> int:
         "can": runs[0]["ready"].get("can", ""),
         "phases": rows,
         "spurious_failsafes": [f for r in runs for f in r["spurious_failsafes"]],
+        "aborted_spurious_failsafes": [f for r in reductions for f in r.get("spurious_failsafes", [])],
         "overruns": sum(r["overruns"] for r in runs),
         "faults": faults,
         "flights": [
@@ -694,7 +730,9 @@ def main(args) -> int:
                 f"rms error pre->post: {err}"
             )
     print(
-        f"spurious failsafes (armed, before any fault): {len(result['spurious_failsafes'])}; "
+        f"spurious failsafes (armed, before any fault): {len(result['spurious_failsafes'])}"
+        + (f" (+{len(result['aborted_spurious_failsafes'])} in aborted attempts)" if reductions else "")
+        + "; "
         f"overruns: {result['overruns']}; plant at most {1000 * result['plant_lag_max_real_s']:.0f} ms behind "
         f"real time; speedup {flown:g}" + (f" (reduced from {speedup:g})" if reductions else "")
     )

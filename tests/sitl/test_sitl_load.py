@@ -247,3 +247,48 @@ def test_below_1x_the_lag_limit_is_a_share_of_the_simulated_timeouts():
     real.t = 2.0
     m.observe(0.5 * 0.125, 1.0)  # 0.5 real s behind
     assert not m.held and not said[-1]["held"]
+
+
+def test_the_daemon_is_told_the_plant_s_thruster_spin_up(tmp_path):
+    """The scenario's sitl.escs.spinup_tau_s reaches the daemon as control.thruster_tau_s (the
+    sampled-loop check's thruster lag) and as the slowest spin-up its thruster health accepts;
+    instant thrusters (0) leave the file's values. It was not passed at all."""
+    import yaml
+
+    from autopilot.config import load_vehicle
+
+    ready = {"daemon_options": {"thrusters": {"channel": "x"}}}
+    data = yaml.safe_load(fullstack.daemon_config(tmp_path, ready, 14551, 0.05).read_text())
+    assert data["control"]["thruster_tau_s"] == 0.05
+    assert data["daemon"]["thrusters"]["options"]["rpm_tau_s"] == pytest.approx(0.1)
+    assert load_vehicle(tmp_path / "daemon.yaml").control.thruster_tau_s == 0.05
+    plain = yaml.safe_load(fullstack.daemon_config(tmp_path, ready, 14551).read_text())
+    assert "thruster_tau_s" not in plain["control"] and "rpm_tau_s" not in plain["daemon"]["thrusters"]["options"]
+
+
+def test_an_aborted_attempt_s_failsafes_are_reported_apart_from_the_flight_s(monkeypatch, tmp_path):
+    """Flown again at a lower speedup in the same directory, the flight read the aborted attempt's
+    cycle log with its own and counted its failsafes as spurious: the aborted attempt's files are
+    moved aside and its failsafes reported with its reduction."""
+    import types
+
+    header = "t,armed,failsafe\n"
+    attempts = []
+
+    def fake_run_once(scn, arg, vehicle, speedup, run_dir, log):
+        attempts.append(speedup)
+        (run_dir / "log").mkdir(parents=True, exist_ok=True)
+        rows = "1.0,1,\n2.0,1,dvl_stale\n" if speedup > 5 else "1.0,1,\n2.0,1,\n"
+        (run_dir / "log" / f"cycles-{len(attempts)}.csv").write_text(header + rows)
+        if speedup > 5:
+            raise fullstack.SpeedupNotHeld(speedup, "the plant ran 150 ms behind real time", 0.15)
+        cyc = fullstack.read_cycle_log(run_dir / "log")
+        return {"spurious_failsafes": fullstack.spurious_failsafes(cyc, None)}
+
+    monkeypatch.setattr(fullstack, "run_once", fake_run_once)
+    reductions: list[dict] = []
+    scn = types.SimpleNamespace(faults=())
+    run, speedup = fullstack.fly_reducing(scn, "x", None, 10.0, tmp_path, lambda m: None, reductions)
+    assert speedup == 5.0 and run["spurious_failsafes"] == []
+    assert reductions[0]["spurious_failsafes"] == [{"t": 2.0, "failsafe": "dvl_stale"}]
+    assert (tmp_path / "aborted" / "1-speedup-10" / "log" / "cycles-1.csv").is_file()
