@@ -64,7 +64,7 @@ from drivers.dvl.plausibility import DvlLimits, Plausibility, PlausibilityOption
 from drivers.errors import DriverConfigError
 from drivers.samples import PositionSample, VelocitySample
 
-__all__ = ["VENDORS", "Pd6Dvl", "Pd6Options", "Pd6Parser", "encode_pd6"]
+__all__ = ["BAD", "VENDORS", "Pd6Dvl", "Pd6Options", "Pd6Parser", "Vendor"]
 
 BAD = -32768
 """PD6 marker of an invalid velocity component."""
@@ -99,56 +99,6 @@ _OTHER = {
     b"WE": (4, _velocities),
     b"WD": (5, _floats),
 }
-
-
-def encode_pd6(
-    vx: float,
-    vy: float,
-    vz: float,
-    valid: bool = True,
-    altitude: float = 1.0,
-    distance: tuple[float, float, float] = (0.0, 0.0, 0.0),
-    time_since_good: float = 0.0,
-    error: float = 0.0,
-    vendor: Vendor = "teledyne",
-) -> bytes:
-    """Encode one PD6 bottom-track ensemble (``:BI``, ``:BS``, ``:BD`` lines, CR LF).
-
-    Parameters
-    ----------
-    vx, vy, vz : float
-        Body-frame velocity (x forward, y starboard, z down), m/s; sent in mm/s with the
-        Teledyne axis conventions (N and Z up).
-    valid : bool
-        Sends ``A`` when true, else ``V`` with -32768 in every component.
-    altitude : float
-        Range to bottom, m.
-    distance : (float, float, float)
-        Distance made good east, north, up, m.
-    time_since_good : float
-        Time since the last good velocity, s.
-    error : float
-        Error velocity, m/s.
-    vendor : {"teledyne", "waterlinked"}
-        Conventions of the sender (module docstring): Water Linked sends ``:BI`` in the vehicle
-        frame, N and Z positive down and zero ``:BD`` distances and time.
-    """
-    wl = vendor == "waterlinked"
-    if valid:
-        t, lo, n, e = (round(v * 1000.0) for v in (vy, vx, vz if wl else -vz, error))
-        flag = "A"
-    else:
-        t = lo = n = e = BAD
-        flag = "V"
-    bi = (lo, t, n) if wl else (t, lo, n)
-    if wl:
-        distance, time_since_good = (0.0, 0.0, 0.0), 0.0
-    de, dn, du = distance
-    return (
-        f":BI,{bi[0]:+6d},{bi[1]:+6d},{bi[2]:+6d},{e:+6d},{flag}\r\n"
-        f":BS,{t:+6d},{lo:+6d},{n:+6d},{flag}\r\n"
-        f":BD,{de:+12.2f},{dn:+12.2f},{du:+12.2f},{altitude:7.2f},{time_since_good:6.2f}\r\n"
-    ).encode("ascii")
 
 
 class Pd6Parser(LineParser):

@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import math
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,9 +42,6 @@ __all__ = [
     "WaterLinkedJsonOptions",
     "WaterLinkedJsonParser",
     "encode_command_json",
-    "encode_position_json",
-    "encode_response_json",
-    "encode_velocity_json",
 ]
 
 FORMAT = "json_v3.1"
@@ -65,127 +62,6 @@ def encode_command_json(command: str, parameters: Mapping[str, Any] | None = Non
     if parameters is not None:
         obj["parameters"] = dict(parameters)
     return _dump(obj, b"\n")
-
-
-def encode_response_json(to: str, success: bool = True, result: Any = None, error: str = "") -> bytes:
-    """A ``type: response`` line as the DVL sends it (CR LF)."""
-    return _dump(
-        {
-            "response_to": to,
-            "success": success,
-            "error_message": error,
-            "result": result,
-            "format": FORMAT,
-            "type": "response",
-        }
-    )
-
-
-def encode_velocity_json(
-    vx: float,
-    vy: float,
-    vz: float,
-    valid: bool = True,
-    altitude: float = 1.0,
-    fom: float = 0.002,
-    covariance: Sequence[Sequence[float]] | None = None,
-    time_ms: float = 100.0,
-    time_of_validity: int = 0,
-    time_of_transmission: int = 0,
-    status: int = 0,
-) -> bytes:
-    """Encode a ``type: velocity`` report as the DVL sends it.
-
-    Parameters
-    ----------
-    vx, vy, vz : float
-        Velocity in the DVL frame (x forward, y starboard, z down), m/s.
-    valid : bool
-        Bottom lock (``velocity_valid``).
-    altitude : float
-        Altitude above the bottom, m (-1 without lock).
-    fom : float
-        Figure of merit, m/s.
-    covariance : 3×3 nested sequence, optional
-        Velocity covariance, (m/s)²; zeros by default.
-    time_ms : float
-        Time since the previous report, ms.
-    time_of_validity, time_of_transmission : int
-        Unix time, µs.
-    status : int
-        0 means no errors.
-
-    Returns
-    -------
-    bytes
-        One compact JSON object and CR LF.
-    """
-    cov = [[0.0] * 3 for _ in range(3)] if covariance is None else [list(r) for r in covariance]
-    beams = [
-        {"id": i, "velocity": 0.0, "distance": altitude, "rssi": -30.0, "nsd": -90.0, "beam_valid": valid}
-        for i in range(4)
-    ]
-    return _dump(
-        {
-            "time": time_ms,
-            "vx": vx,
-            "vy": vy,
-            "vz": vz,
-            "fom": fom,
-            "covariance": cov,
-            "altitude": altitude,
-            "transducers": beams,
-            "velocity_valid": valid,
-            "status": status,
-            "format": FORMAT,
-            "type": "velocity",
-            "time_of_validity": time_of_validity,
-            "time_of_transmission": time_of_transmission,
-        }
-    )
-
-
-def encode_position_json(
-    x: float,
-    y: float,
-    z: float,
-    std: float = 0.1,
-    roll: float = 0.0,
-    pitch: float = 0.0,
-    yaw: float = 0.0,
-    ts: float = 0.0,
-    status: int = 0,
-) -> bytes:
-    """Encode a ``type: position_local`` report.
-
-    Parameters
-    ----------
-    x, y, z : float
-        Dead-reckoned position (z down), m.
-    std : float
-        Standard deviation, m.
-    roll, pitch, yaw : float
-        Attitude, rad (sent in degrees).
-    ts : float
-        Report time stamp, s.
-    status : int
-        0 ok.
-    """
-    return _dump(
-        {
-            "ts": ts,
-            "x": x,
-            "y": y,
-            "z": z,
-            "std": std,
-            "roll": math.degrees(roll),
-            "pitch": math.degrees(pitch),
-            "yaw": math.degrees(yaw),
-            "type": "position_local",
-            "status": status,
-            "format": FORMAT,
-        }
-    )
 
 
 def _num(obj: Mapping[str, Any], key: str, default: float | None = None) -> float:

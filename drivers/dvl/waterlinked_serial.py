@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 from drivers.base import LineParser, Sample, SerialOptions, StreamDriver
@@ -40,8 +39,6 @@ __all__ = [
     "WaterLinkedSerialParser",
     "crc8",
     "encode_command",
-    "encode_wrp",
-    "encode_wrz",
 ]
 
 
@@ -74,93 +71,6 @@ def _frame(body: str) -> bytes:
 def encode_command(command: str) -> bytes:
     """A command line with its checksum, e.g. ``encode_command("wcr")`` → ``b"wcr*xx\\r\\n"``."""
     return _frame(command)
-
-
-def encode_wrz(
-    vx: float,
-    vy: float,
-    vz: float,
-    valid: bool = True,
-    altitude: float = 1.0,
-    fom: float = 0.002,
-    cov: Sequence[float] | None = None,
-    time_of_validity: int = 0,
-    time_of_transmission: int = 0,
-    time_ms: float = 100.0,
-    status: int = 0,
-) -> bytes:
-    """Encode a ``wrz`` velocity report as the DVL sends it.
-
-    Parameters
-    ----------
-    vx, vy, vz : float
-        Velocity in the DVL frame (x forward, y starboard, z down), m/s.
-    valid : bool
-        Bottom lock.
-    altitude : float
-        Altitude above the bottom, m (the DVL sends -1 without lock).
-    fom : float
-        Figure of merit, m/s.
-    cov : sequence of 9 floats, optional
-        Row-major velocity covariance, (m/s)²; zeros by default.
-    time_of_validity, time_of_transmission : int
-        Unix time, µs.
-    time_ms : float
-        Time since the previous report, ms.
-    status : int
-        Status bits (bit 0 = high temperature).
-
-    Returns
-    -------
-    bytes
-        One CR LF-terminated line.
-    """
-    cov = [0.0] * 9 if cov is None else list(cov)
-    body = "wrz,{:.3f},{:.3f},{:.3f},{},{:.2f},{:.3f},{},{:d},{:d},{:.2f},{:d}".format(
-        vx,
-        vy,
-        vz,
-        "y" if valid else "n",
-        altitude,
-        fom,
-        ";".join(f"{c:g}" for c in cov),
-        time_of_validity,
-        time_of_transmission,
-        time_ms,
-        status,
-    )
-    return _frame(body)
-
-
-def encode_wrp(
-    x: float,
-    y: float,
-    z: float,
-    std: float = 0.1,
-    roll: float = 0.0,
-    pitch: float = 0.0,
-    yaw: float = 0.0,
-    time_stamp: float = 0.0,
-    status: int = 0,
-) -> bytes:
-    """Encode a ``wrp`` dead-reckoning report.
-
-    Parameters
-    ----------
-    x, y, z : float
-        Position in the DVL's local frame (z down), m.
-    std : float
-        Position standard deviation, m.
-    roll, pitch, yaw : float
-        Attitude, rad (sent in degrees).
-    time_stamp : float
-        Report time, s.
-    status : int
-        0 ok, 1 error.
-    """
-    r, p, w = (math.degrees(a) for a in (roll, pitch, yaw))
-    body = f"wrp,{time_stamp:.3f},{x:.2f},{y:.2f},{z:.2f},{std:.3g},{r:.1f},{p:.1f},{w:.1f},{status:d}"
-    return _frame(body)
 
 
 _REPLY_ERRORS = frozenset(b"n?!")

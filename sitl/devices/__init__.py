@@ -1,7 +1,7 @@
 """Sensor devices on the wire side, for the SITL plant process.
 
 Each emulator serves one product's real protocol on a loopback TCP port, with bytes made by the
-devices' encoders (:mod:`sitl.devices.encoders`; the DVL's in :mod:`drivers.dvl.waterlinked_json`,
+devices' encoders (:mod:`sitl.devices.encoders`, the DVLs' too;
 the pressure sensor's in :mod:`sitl.devices.keller_device`):
 
 * :class:`~sitl.devices.dvl.WaterLinkedDvlServer`: the A50's JSON port (velocity and

@@ -17,8 +17,9 @@ import asyncio
 import json
 import math
 
-from drivers.dvl.waterlinked_json import EOL, encode_position_json, encode_response_json, encode_velocity_json
+from drivers.dvl.waterlinked_json import EOL
 from sitl.devices.base import TcpDeviceServer, truncate
+from sitl.devices.encoders import encode_position_json, encode_response_json, encode_velocity_json
 from sitl.scenario import DvlEmulation
 
 MIN_ALTITUDE = 0.05  # m, closest bottom the A50 locks on

@@ -1,7 +1,7 @@
 """Contract tests: one suite per sensor kind, re-run against every registered backend.
 
 Each backend talks to a local TCP peer (serial backends through pyserial's ``socket://`` URL)
-that emits frames made by the driver modules' own ``encode_*`` helpers, or, for the polled
+that emits frames made by the devices' encoders (:mod:`sitl.devices.encoders`), or, for the polled
 Keller, answers through :class:`~sitl.devices.keller_device.KellerDevice`. A pty pair checks
 the serial transport on a real tty.
 """
@@ -22,12 +22,18 @@ from driver_peer import Peer, free_port, run, wait_until
 
 from drivers import registry
 from drivers.base import SensorDriver
-from drivers.dvl.pd6 import encode_pd6
-from drivers.dvl.waterlinked_json import encode_position_json, encode_velocity_json
-from drivers.dvl.waterlinked_serial import encode_command, encode_wrp, encode_wrz
+from drivers.dvl.waterlinked_serial import encode_command
 from drivers.errors import DriverConfigError
 from drivers.samples import GyroSample, PositionSample, PressureSample, VelocitySample
-from sitl.devices.encoders import encode_hdt, encode_kvh
+from sitl.devices.encoders import (
+    encode_hdt,
+    encode_kvh,
+    encode_pd6,
+    encode_position_json,
+    encode_velocity_json,
+    encode_wrp,
+    encode_wrz,
+)
 from sitl.devices.keller_device import KellerDevice
 
 TIMEOUT = 0.3  # s, the drivers' staleness option in these tests

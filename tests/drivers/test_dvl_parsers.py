@@ -10,21 +10,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drivers.base import ParserStats
-from drivers.dvl.pd6 import Pd6Parser, encode_pd6
-from drivers.dvl.waterlinked_json import (
-    WaterLinkedJsonParser,
-    encode_command_json,
-    encode_position_json,
-    encode_velocity_json,
-)
-from drivers.dvl.waterlinked_serial import (
-    WaterLinkedSerialParser,
-    crc8,
-    encode_command,
-    encode_wrp,
-    encode_wrz,
-)
+from drivers.dvl.pd6 import Pd6Parser
+from drivers.dvl.waterlinked_json import WaterLinkedJsonParser, encode_command_json
+from drivers.dvl.waterlinked_serial import WaterLinkedSerialParser, crc8, encode_command
 from drivers.samples import PositionSample, VelocitySample, transmission_latency
+from sitl.devices.encoders import encode_pd6, encode_position_json, encode_velocity_json, encode_wrp, encode_wrz
 from tests.drivers.parser_helpers import feed_chunks
 
 WRZ = b"wrz,0.120,-0.400,2.000,y,1.30,1.855,1e-07;0;1.4;0;1.2;0;0.2;0;1e+09,7,14,123.00,1*50"

@@ -10,12 +10,13 @@ import math
 import pytest
 
 from drivers import registry
-from drivers.dvl.pd6 import Pd6Parser, encode_pd6
+from drivers.dvl.pd6 import Pd6Parser
 from drivers.dvl.plausibility import CYCLOPS, LIMIT_NAMES, REASONS, DvlLimits, PlausibilityOptions
-from drivers.dvl.waterlinked_json import WaterLinkedJsonParser, encode_position_json, encode_velocity_json
-from drivers.dvl.waterlinked_serial import WaterLinkedSerialParser, encode_wrp, encode_wrz
+from drivers.dvl.waterlinked_json import WaterLinkedJsonParser
+from drivers.dvl.waterlinked_serial import WaterLinkedSerialParser
 from drivers.errors import DriverConfigError
 from drivers.samples import PositionSample, VelocitySample
+from sitl.devices.encoders import encode_pd6, encode_position_json, encode_velocity_json, encode_wrp, encode_wrz
 
 VAR = 1e-5  # (m/s)², a locked A50's velocity variance
 COV = [[VAR, 0.0, 0.0], [0.0, VAR, 0.0], [0.0, 0.0, VAR]]

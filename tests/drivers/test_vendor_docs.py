@@ -18,7 +18,7 @@ from driver_peer import Peer, run, wait_until
 
 from drivers import registry
 from drivers.base import ParserStats
-from drivers.dvl.pd6 import Pd6Options, Pd6Parser, encode_pd6
+from drivers.dvl.pd6 import Pd6Options, Pd6Parser
 from drivers.dvl.waterlinked_json import WaterLinkedJsonParser
 from drivers.errors import DriverConfigError
 from drivers.gyro.kvh_dsp1760 import DATA_RATES, KvhDsp1760, KvhOptions
@@ -31,6 +31,7 @@ from drivers.pressure.keller import (
 )
 from drivers.samples import PositionSample, VelocitySample
 from sitl.devices.dvl import WaterLinkedDvlServer
+from sitl.devices.encoders import encode_pd6
 from sitl.devices.gyro import KvhGyroServer
 from sitl.devices.keller_device import KellerDevice
 from sitl.devices.pressure import KellerServer

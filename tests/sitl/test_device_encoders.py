@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import dronecan
+import pytest
 from dronecan import transport as dt
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -77,3 +78,33 @@ def test_status_float16_saturates_and_keeps_nan():
     got = codec.decode_esc_status_payload(encode_esc_status_payload(msg))
     assert (got.voltage, got.current) == (65504.0, -65504.0)
     assert math.isnan(got.temperature)
+
+
+def test_the_dvl_encoders_live_with_the_devices_and_the_drivers_parse_them():
+    """The DVL drivers keep only what they parse and send (their commands); what the emulated DVLs
+    send is encoded here, and the drivers' parsers read it back."""
+    import drivers.dvl.pd6 as pd6
+    import drivers.dvl.waterlinked_json as wl_json
+    import drivers.dvl.waterlinked_serial as wl_serial
+    from sitl.devices import encoders as enc
+
+    for mod, names in (
+        (pd6, ["encode_pd6"]),
+        (wl_json, ["encode_velocity_json", "encode_position_json", "encode_response_json"]),
+        (wl_serial, ["encode_wrz", "encode_wrp"]),
+    ):
+        for name in names:
+            assert not hasattr(mod, name), f"{mod.__name__}.{name} is an emulator's encoder"
+            assert name in enc.__all__
+    assert wl_json.encode_command_json and wl_serial.encode_command  # what the drivers send stays
+    vel = (0.25, -0.5, 0.125)
+    (v, _) = pd6.Pd6Parser().feed(enc.encode_pd6(*vel), 0.0)  # velocity, then the :BD position
+    assert (v.vx, v.vy, v.vz) == pytest.approx(vel)
+    for parser, frame in (
+        (wl_json.WaterLinkedJsonParser(), enc.encode_velocity_json(*vel)),
+        (wl_serial.WaterLinkedSerialParser(), enc.encode_wrz(*vel)),
+    ):
+        (v,) = parser.feed(frame, 0.0)
+        assert (v.vx, v.vy, v.vz) == pytest.approx(vel)
+    (p,) = wl_serial.WaterLinkedSerialParser().feed(enc.encode_wrp(1.0, 2.0, 3.0), 0.0)
+    assert (p.x, p.y, p.z) == pytest.approx((1.0, 2.0, 3.0))
