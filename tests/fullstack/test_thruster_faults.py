@@ -2,8 +2,8 @@
 of the allocation in the same cycle, and the vehicle keeps station on the seven others.
 
 Each run is a real ``auv-sitl run`` (70 s simulated) at speedup 10 by default; on a loaded host
-set ``AUV_FULLSTACK_SPEEDUP=1`` (the detection bound scales with the sped-up clock's stale floor,
-0.1 s of real time).
+set ``AUV_FULLSTACK_SPEEDUP=1`` (the stuck thruster's detection bound scales with the sped-up
+clock's floor, 0.1 s of real time; a dead one's does not: its siblings prove it silent).
 """
 
 import json
@@ -53,10 +53,14 @@ def test_thruster_fault_is_reallocated_and_station_kept(tmp_path, scenario):
     (f,) = res["faults"]
     assert f["detected"] and f["reallocated"] and f["stayed_armed"], f
     assert f["dofs_lost"] == []
-    # ESC status timeout 0.3 s, floored at ESC_FLOOR_REAL = 0.1 s real on a sped-up clock; a stuck thruster shows
-    # once its rpm stays flat while the command moves (health: the latency window, the same floor, + 0.5 s +
-    # fault_time; measured 1.6-2.0 s at speedup 10), or leaves the commanded band
-    # (+ 0.3 s: two control periods and the scheduling of a sped-up clock; 1.2015 s was seen at 10x)
-    bound = max(0.3, 0.1 * SPEEDUP) + (2.5 if f["fault"] == "thruster_stuck" else 0.3)
+    # a dead ESC among reporting siblings is silent after 2.5 of its periods once a quorum of the others
+    # delivered 3 statuses since its last (health: no real-time floor; measured 0.27-0.41 s at 10x and 5x),
+    # bounded here with room for a loaded machine's polls. A stuck thruster shows once its rpm stays flat
+    # while the command moves (health: the latency window, ESC_FLOOR_REAL = 0.1 s real on a sped-up clock,
+    # + 0.5 s + fault_time; measured 1.6-2.0 s at speedup 10), or leaves the commanded band
+    if f["fault"] == "thruster_stuck":
+        bound = max(0.3, 0.1 * SPEEDUP) + 2.5
+    else:
+        bound = 0.8
     assert f["detection_time"] < bound, f
     assert f["within_3x_pre_fault_rms"], f["truth_error"]
