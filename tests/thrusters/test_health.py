@@ -241,11 +241,12 @@ def test_a_rotor_standing_in_the_dead_band_under_a_chattering_command_is_not_fro
         t += 0.1
 
 
-def _bus(seed, n_polls, dead=None, stall_every=0, split_every=0, behind=0):
-    """Eight ESCs at 20 Hz on one in-order bus, read every 0.1 s (a sped-up clock: min_timeout 1 s).
-    ``dead``: (thruster, t) it stops; ``stall_every``: the reader misses that many polls in a row
-    now and then, then drains the backlog at once; ``split_every``: now and then a poll drains only
-    the frames of ESCs 0-3 (the rest come with the next). Yields (t, statuses, failed)."""
+def _bus(seed, n_polls, dead=None, stall_every=0, split_every=0, min_timeout=1.0):
+    """Eight ESCs at 20 Hz on one in-order bus, read every 0.1 s (min_timeout 1 s: a sped-up clock).
+    ``dead``: (thruster, t) it stops; ``stall_every``: the reader misses polls (one in
+    ``stall_every``, at most two in a row: with a split drain, still within the 0.5 s timeout),
+    then drains the backlog at once; ``split_every``: now and then a poll stops short of
+    the newest round's ESCs 4-7 (they come with the next). Yields (t, statuses, failed)."""
     import random
 
     rng = random.Random(seed)
@@ -253,7 +254,7 @@ def _bus(seed, n_polls, dead=None, stall_every=0, split_every=0, behind=0):
     seq = [0] * 8
     last = [None] * 8
     pending = []  # (emit t, esc) in bus order
-    t_emit = 0.0
+    t_emit, skipped = 0.0, 0
     for k in range(n_polls):
         t = k * 0.1
         while t_emit <= t + 1e-9:
@@ -261,35 +262,40 @@ def _bus(seed, n_polls, dead=None, stall_every=0, split_every=0, behind=0):
                 if dead is None or e != dead[0] or t_emit < dead[1]:
                     pending.append((t_emit, e))
             t_emit += 0.05
-        if k and stall_every and rng.random() < 1.0 / stall_every:
+        if k and stall_every and skipped < 2 and rng.random() < 1.0 / stall_every:
+            skipped += 1
             continue  # the reader did not run: the frames wait on the bus
+        skipped = 0
         take = pending
         if k and split_every and rng.random() < 1.0 / split_every:
-            cut = next((n for n, (_, e) in enumerate(pending) if e >= 4), len(pending))
+            newest = pending[-1][0] if pending else 0.0  # the last round's ESCs 4-7 come with the next poll
+            cut = next((n for n, (te, e) in enumerate(pending) if te == newest and e >= 4), len(pending))
             take = pending[:cut]
         for _, e in take:
             seq[e] += 1
             last[e] = EscStatus(t=t, rpm=0, voltage=16.0, current=1.0, temperature_c=20.0, error_count=0, seq=seq[e])
         del pending[: len(take)]
-        yield t, m.update(t, last, [0.0] * 8, 1.0)
+        yield t, m.update(t, last, [0.0] * 8, min_timeout)
 
 
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
 @pytest.mark.parametrize("seed", range(5))
-def test_a_reader_that_stalls_or_drains_part_of_the_bus_fails_no_esc(seed):
+def test_a_reader_that_stalls_or_drains_part_of_the_bus_fails_no_esc(seed, min_timeout):
     """The siblings' statuses prove the reader runs only as far as it has read: a stalled reader
     (all quiet, then the backlog at once) and a partial drain (the next poll brings the rest) are
-    no silent ESC, on a sped-up clock whose floor no longer covers them."""
-    for t, h in _bus(seed, 600, stall_every=5, split_every=4):
+    no silent ESC, on the vehicle (1x) and on a sped-up clock whose floor no longer covers them."""
+    for t, h in _bus(seed, 600, stall_every=5, split_every=4, min_timeout=min_timeout):
         assert all(x.ok for x in h), (t, h)
 
 
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
 @pytest.mark.parametrize("seed", range(3))
-def test_a_dead_esc_among_reporting_siblings_fails_long_before_the_floor(seed):
-    """Dead at 30 s on a sped-up clock (min_timeout 1 s: the timeout alone would take 1 s): silent
+def test_a_dead_esc_among_reporting_siblings_fails_long_before_the_floor(seed, min_timeout):
+    """Dead at 30 s, on the vehicle (its 0.5 s timeout) or sped up (min_timeout 1 s): silent
     once a quorum of siblings has SILENT_PERIODS newer statuses (two polls; partial drains delay
     it by one poll each), the others never."""
     failed_at = None
-    for t, h in _bus(seed, 400, dead=(3, 30.0), split_every=4):
+    for t, h in _bus(seed, 400, dead=(3, 30.0), split_every=4, min_timeout=min_timeout):
         assert all(x.ok for i, x in enumerate(h) if i != 3), (t, h)
         if failed_at is None and not h[3].ok:
             failed_at = t
