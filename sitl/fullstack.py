@@ -50,8 +50,10 @@ runs Python 50-100x slower: CI sets it there). The simulated-time behaviour is u
 STARTUP_MARGIN = 6.0 * SLOW  # real s between launch and simulated t = 0: both processes up by then
 MAX_SPEEDUP = 50.0
 """The largest speedup ``auv-sitl run`` accepts; one the machine cannot hold is reduced."""
-MIN_REDUCED_SPEEDUP = 1.0
-"""Reductions stop here (or at the requested speedup, if that is lower: a slow guest)."""
+MIN_REDUCED_SPEEDUP = 0.25
+"""Reductions stop here (or at the requested speedup, if that is lower: a slow guest). Below real
+time: a busy machine can fail to hold even 1× (the plant once ran 115 ms behind with both cores
+busy), and a slower clock gives every process's scheduling delay less simulated weight."""
 MAX_REDUCTIONS = 2
 """Then the run fails with the reason (a machine this loaded shows something else than lag: e.g.
 both ends of the slcan pty blocked on full buffers), instead of flying ever slower for ever longer."""

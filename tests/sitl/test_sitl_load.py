@@ -182,9 +182,25 @@ def test_a_speedup_not_held_is_flown_again_at_half_of_it(monkeypatch, tmp_path):
     run, speedup = fullstack.fly_reducing(None, "x", None, 10.0, tmp_path, lambda m: None, reductions)
     assert run == {"ok": True} and speedup == 2.5 and flown == [10.0, 5.0, 2.5]
     assert [(r["from"], r["to"]) for r in reductions] == [(10.0, 5.0), (5.0, 2.5)]
+    # real time not held on a busy machine: flown slower than real time, down to the floor
+    flown.clear()
+    monkeypatch.setattr(
+        fullstack,
+        "run_once",
+        lambda scn, arg, vehicle, speedup, run_dir, log: (
+            flown.append(speedup) or {"ok": speedup}
+            if speedup < 1.0
+            else (_ for _ in ()).throw(fullstack.SpeedupNotHeld(speedup, "115 ms behind"))
+        ),
+    )
+    assert fullstack.fly_reducing(None, "x", None, 1.0, tmp_path, lambda m: None, []) == ({"ok": 0.5}, 0.5)
     monkeypatch.setattr(fullstack, "run_once", lambda *a: (_ for _ in ()).throw(fullstack.SpeedupNotHeld(1.0, "never")))
-    with pytest.raises(fullstack.SpeedupNotHeld):  # nothing below 1x to reduce to
-        fullstack.fly_reducing(None, "x", None, 1.0, tmp_path, lambda m: None, [])
+    reductions = []
+    with pytest.raises(fullstack.SpeedupNotHeld):  # nothing below the floor to reduce to
+        fullstack.fly_reducing(None, "x", None, 1.0, tmp_path, lambda m: None, reductions)
+    assert [r["to"] for r in reductions] == [0.5, fullstack.MIN_REDUCED_SPEEDUP] == [0.5, 0.25]
+    with pytest.raises(fullstack.SpeedupNotHeld):  # a requested speedup at the floor is not reduced
+        fullstack.fly_reducing(None, "x", None, 0.25, tmp_path, lambda m: None, [])
     reductions = []
     with pytest.raises(fullstack.SpeedupNotHeld):  # two reductions, then the reason, not ever slower
         fullstack.fly_reducing(None, "x", None, 40.0, tmp_path, lambda m: None, reductions)
