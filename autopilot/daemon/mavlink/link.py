@@ -77,6 +77,7 @@ class Endpoint:
         self.rates = {name: link.config.rate(name) for name in set(DEFAULT_RATES) | set(link.config.rates)}
         self.rates["HEARTBEAT"] = 1.0
         self.next_due: dict[str, float] = {}
+        self.pack_failed: set[str] = set()
         self.require_signing = link.config.requires_signing(cfg)  # this link's signing policy
 
     @property
@@ -99,7 +100,9 @@ class Endpoint:
             buf = self.codec.encode(msg)
         except Exception:  # a bug in a builder must not kill the link
             self.stats.handler_errors += 1
-            log.exception("cannot pack %s", msg.get_type())
+            if msg.get_type() not in self.pack_failed:  # once per type: a traceback per message costs the loop
+                self.pack_failed.add(msg.get_type())
+                log.exception("cannot pack %s (logged once; counted in handler_errors)", msg.get_type())
             return
         self.transport.send(buf, addr)
         self.link._tlog_write(buf)

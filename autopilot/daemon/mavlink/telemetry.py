@@ -48,7 +48,19 @@ FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | M.FIRMWARE_VERSION_TYPE_D
 
 
 def boot_ms(tel) -> int:
+    """time_boot_ms (uint32, ms): wraps after 49.7 days, as an autopilot's millis() does."""
     return max(0, int((tel.t - tel.boot_time) * 1000)) & 0xFFFFFFFF
+
+
+def boot_us(tel) -> int:
+    """A uint64 time_usec (µs since boot)."""
+    return max(0, int((tel.t - tel.boot_time) * 1e6))
+
+
+def boot_us32(tel) -> int:
+    """A uint32 time_usec (SERVO_OUTPUT_RAW's): wraps every 71.6 min, as ArduPilot's micros()
+    does; unwrapped it stopped packing after 1.2 h of uptime."""
+    return boot_us(tel) & 0xFFFFFFFF
 
 
 def heartbeat(tel):
@@ -238,13 +250,13 @@ def scaled_pressure(tel):
 def servo_output_raw(tel, full_scale: float):
     pwm = [int(max(1100, min(1900, round(1500 + 400 * _fin(u) / full_scale)))) for u in tel.thrusts[:8]]
     pwm += [0] * (8 - len(pwm))
-    return M.MAVLink_servo_output_raw_message(boot_ms(tel) * 1000, 0, *pwm)
+    return M.MAVLink_servo_output_raw_message(boot_us32(tel), 0, *pwm)
 
 
 def actuator_output_status(tel):
     n = min(8, len(tel.thrusts))
     act = [float(u) for u in tel.thrusts[:n]] + [0.0] * (32 - n)
-    return M.MAVLink_actuator_output_status_message(boot_ms(tel) * 1000, (1 << n) - 1, act)
+    return M.MAVLink_actuator_output_status_message(boot_us(tel), (1 << n) - 1, act)
 
 
 def named_values(tel) -> list:
@@ -286,7 +298,7 @@ def odometry(tel):
     psi = wrap_angle(_fin(tel.eta[3]))
     q = [math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)]
     return M.MAVLink_odometry_message(
-        boot_ms(tel) * 1000,
+        boot_us(tel),
         M.MAV_FRAME_LOCAL_NED,
         M.MAV_FRAME_BODY_FRD,
         _fin(tel.eta[0]),
@@ -378,9 +390,8 @@ def available_modes_monitor():
 
 def home_position(tel, cfg):
     lat, lon = latlon(cfg, 0.0, 0.0)
-    usec = int(max(0.0, tel.t - tel.boot_time) * 1e6)
     return M.MAVLink_home_position_message(
-        lat, lon, int(round(cfg.origin_alt * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, usec
+        lat, lon, int(round(cfg.origin_alt * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, boot_us(tel)
     )
 
 
