@@ -154,26 +154,11 @@ def _as_int_item(msg, seq: int, sysid: int, compid: int):
             M.MAV_FRAME_GLOBAL: M.MAV_FRAME_GLOBAL_INT,
             M.MAV_FRAME_GLOBAL_RELATIVE_ALT: M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
         }.get(frame, frame)
-    return M.MAVLink_mission_item_int_message(
-        sysid,
-        compid,
-        seq,
-        frame,
-        msg.command,
-        0,
-        msg.autocontinue,
-        msg.param1,
-        msg.param2,
-        msg.param3,
-        msg.param4,
-        x,
-        y,
-        msg.z,
-        MISSION,
-    )
+    return _item(M.MAVLink_mission_item_int_message, msg, seq, sysid, compid, frame, x, y)
 
 
 def _as_float_item(msg, seq: int, sysid: int, compid: int):
+    """A stored item as MISSION_ITEM (a MISSION_ITEM_INT's x, y unscaled)."""
     if msg.get_type() == "MISSION_ITEM":
         x, y, frame = msg.x, msg.y, msg.frame
     else:
@@ -183,23 +168,13 @@ def _as_float_item(msg, seq: int, sysid: int, compid: int):
             M.MAV_FRAME_GLOBAL_INT: M.MAV_FRAME_GLOBAL,
             M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
         }.get(msg.frame, msg.frame)
-    return M.MAVLink_mission_item_message(
-        sysid,
-        compid,
-        seq,
-        frame,
-        msg.command,
-        0,
-        msg.autocontinue,
-        msg.param1,
-        msg.param2,
-        msg.param3,
-        msg.param4,
-        x,
-        y,
-        msg.z,
-        MISSION,
-    )
+    return _item(M.MAVLink_mission_item_message, msg, seq, sysid, compid, frame, x, y)
+
+
+def _item(cls, msg, seq: int, sysid: int, compid: int, frame: int, x, y):
+    """``cls`` (MISSION_ITEM or _INT) with ``msg``'s command and params, not current."""
+    p = (msg.param1, msg.param2, msg.param3, msg.param4)
+    return cls(sysid, compid, seq, frame, msg.command, 0, msg.autocontinue, *p, x, y, msg.z, MISSION)
 
 
 def _local_item(wp: Waypoint, seq: int, sysid: int, compid: int):
