@@ -35,6 +35,19 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   reflect those commands, whatever their latency up to ``L``) must span at least ``FROZEN_RATIO`` of that; a
   rotor that follows with any lag up to ``rpm_tau_s`` spans about all of it. A rotor that stands
   (below ``FROZEN_MIN/2·max_rpm``: a command chattering inside the ESC's dead band) is not judged.
+- ``rpm lag`` (judged against the siblings): the real command→status delay is estimated from how
+  the OTHER rotors follow their commands. Each status is compared with the band of its own
+  command history at every candidate delay ``d = k·Δ`` (``Δ = L/LAG_STEPS``, ``k < LAG_CELLS``,
+  so delays up to ``LAG_CELLS/LAG_STEPS·L``: a plant running far behind the clock is measured,
+  not assumed), giving an off-band residual per delay, averaged per rotor over its recent
+  statuses. The delays consistent with the healthy siblings (their summed residual within
+  ``LAG_ACCEPT·max_rpm`` per sibling of its minimum) are the accepted set; a rotor is bad when
+  its newest status lies off its band at every accepted delay by more than
+  ``max(FOLLOW_MIN·max_rpm, FOLLOW_NOISE·`` the siblings' mean residual there``)``. A stuck
+  rotor fails once its command moves away, at the siblings' delay and without the sped-up
+  clock's floor; a rotor that follows at the siblings' delay has no residual. With fewer than
+  ``FOLLOW_SIBLINGS`` judged siblings it is not judged; siblings whose commands stand accept
+  every delay (then only a rotor off its band at every delay is bad).
 
 A thruster fails when it has been bad for ``fault_time_s`` (silence counts at once: its timeout
 or its missing periods are its debounce) and rejoins when it has been good for
@@ -51,6 +64,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 __all__ = ["HealthLimits", "HealthMonitor", "ThrusterHealth"]
 
 FROZEN_SPAN_S = 0.5  # s of command history the rpm must have followed (the frozen check)
@@ -60,6 +75,14 @@ RECOVER_TOLERANCE = 0.1  # of rpm_tolerance while out: 133 rpm of 3800 at 0.35 (
 # let a rotor stuck at 292 rpm pass for idle and rejoin, over and over, in a full-stack flight)
 SILENT_PERIODS = 3  # report periods a status may be missing while the siblings report
 SIBLING_QUORUM = 0.5  # fraction of the other ESCs that must prove the reader runs
+LAG_STEPS = 10  # delay cells per latency L (the rpm lag check's resolution, Δ = L/10)
+LAG_CELLS = 40  # delays judged: 0..4·L
+LAG_EMA = 0.1  # weight of a new status in a rotor's residual-per-delay average
+LAG_ACCEPT = 0.02  # of max_rpm per sibling: delays this close to the siblings' best are accepted
+FOLLOW_MIN = 0.08  # of max_rpm: the smallest residual judged (304 rpm of 3800)
+FOLLOW_NOISE = 4.0  # ... and at least this many times the siblings' mean residual
+FOLLOW_SIBLINGS = 3  # judged siblings needed to judge a rotor against them
+FOLLOW_STATUSES = 2  # consecutive statuses off at the siblings' delay: the rpm lag check's debounce
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,6 +139,14 @@ class _Track:
     count: int = 0  # statuses counted (seq steps; 1 per new status without seq)
     period: float | None = None  # its report period, s (mean of recent statuses)
     snap: tuple | None = None  # every ESC's count when this one's last status was counted
+    cells: Any = None  # rpm-lag check: per time cell of Δ (lo, hi) band and the cell's number
+    cell_last: int | None = None  # number of the newest cell
+    resid: Any = None  # off-band residual per delay of the newest status, rpm (NaN: no history)
+    resid_avg: Any = None  # its average over recent statuses
+    n_resid: int = 0  # statuses averaged
+    follow: str = ""  # the rpm lag verdict of the newest status
+    follow_bad: int = 0  # consecutive statuses it was off
+    cell_prev: tuple = (0.0, 0.0)  # the band (lo, hi) of the previous update: in force at a new cell's start
 
 
 class HealthMonitor:
@@ -125,6 +156,8 @@ class HealthMonitor:
         self.n = n
         self.limits = limits
         self._tracks = [_Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096)) for _ in range(n)]
+        self._delta = math.nan  # the rpm lag check's cell, s (L/LAG_STEPS)
+        self._lag = 0.0  # the delay all rotors follow at, s, when it exceeds L (0 otherwise)
 
     def update(
         self, now: float, status: Sequence[Any], commands: Sequence[float], min_timeout: float = 0.0
@@ -146,6 +179,11 @@ class HealthMonitor:
         lim = self.limits
         timeout = max(lim.status_timeout_s, min_timeout)
         latency = min(max(lim.status_latency_s, min_timeout), timeout)
+        delta = latency / LAG_STEPS
+        if delta != self._delta:
+            self._delta = delta
+            for tr in self._tracks:
+                tr.cells, tr.cell_last, tr.resid, tr.resid_avg, tr.n_resid, tr.follow = None, None, None, None, 0, ""
         tracks = self._tracks
         new = []
         for i, tr in enumerate(tracks):
@@ -155,16 +193,24 @@ class HealthMonitor:
             a = 1.0 if lim.rpm_tau_s <= 0 else 1.0 - math.exp(-dt / lim.rpm_tau_s)
             tr.rpm_command = lim.max_rpm * u
             tr.rpm_expected += (tr.rpm_command - tr.rpm_expected) * a
-            self._remember(now, tr, max(timeout, FROZEN_SPAN_S) + latency)
+            self._remember(now, tr, max(timeout, FROZEN_SPAN_S) + LAG_CELLS * delta)
+            if lim.max_rpm > 0:
+                self._cell(now, tr, delta)
             if self._count(status[i], tr, timeout):
                 new.append(i)
+                if lim.max_rpm > 0:
+                    self._residual(status[i], tr, delta)
         counts = tuple(tr.count for tr in tracks)
         for i in new:
             tracks[i].snap = counts
+        if lim.max_rpm > 0:
+            for i in new:
+                tracks[i].follow = self._follow(now, i, status[i], timeout, delta)
+            self._lag = self._sibling_lag(now, timeout, delta)
         out = []
         for i, tr in enumerate(tracks):
             st = status[i]
-            reason = self._judge(now, i, st, tr, timeout, latency, counts)
+            reason = self._judge(now, i, st, tr, timeout, max(latency, self._lag), counts)
             self._debounce(now, tr, reason)
             out.append(ThrusterHealth(tr.ok, tr.reason, tr.since))
         return tuple(out)
@@ -210,6 +256,108 @@ class HealthMonitor:
             if t <= start:
                 break
         return lo, hi
+
+    @staticmethod
+    def _cell(now: float, tr: _Track, delta: float) -> None:
+        """Record this update's band in the time cell of ``now`` (a new cell starts with the band
+        in force at its start; cells the updates skipped hold it too)."""
+        r = LAG_CELLS + 4
+        if tr.cells is None:
+            tr.cells = (np.full(r, np.inf), np.full(r, -np.inf), np.full(r, -1, dtype=np.int64))
+        lo_c, hi_c, num = tr.cells
+        lo, hi = sorted((tr.rpm_command, tr.rpm_expected))
+        n = math.floor(now / delta)
+        if tr.cell_last is None or n > tr.cell_last:
+            first = n if tr.cell_last is None else max(tr.cell_last + 1, n - r + 1)
+            plo, phi = (lo, hi) if tr.cell_last is None else tr.cell_prev
+            for m in range(first, n + 1):
+                k = m % r
+                lo_c[k], hi_c[k], num[k] = plo, phi, m
+            tr.cell_last = n
+        k = tr.cell_last % r
+        lo_c[k], hi_c[k] = min(lo_c[k], lo), max(hi_c[k], hi)
+        tr.cell_prev = (lo, hi)
+
+    @staticmethod
+    def _residual(st, tr: _Track, delta: float) -> None:
+        """Off-band residual of a new status at every candidate delay (NaN where no history)."""
+        if tr.cells is None:
+            return
+        lo_c, hi_c, num = tr.cells
+        r = len(num)
+        ms = math.floor(st.t / delta) - np.arange(LAG_CELLS)
+        k0, k1 = ms % r, (ms - 1) % r
+        prev = num[k1] == ms - 1
+        lo = np.where(prev, np.minimum(lo_c[k0], lo_c[k1]), lo_c[k0])
+        hi = np.where(prev, np.maximum(hi_c[k0], hi_c[k1]), hi_c[k0])
+        off = np.maximum(np.maximum(lo - st.rpm, st.rpm - hi), 0.0)
+        off[num[k0] != ms] = np.nan
+        tr.resid = off
+        if tr.resid_avg is None:
+            tr.resid_avg = off.copy()
+        else:
+            avg = tr.resid_avg
+            with np.errstate(invalid="ignore"):
+                tr.resid_avg = np.where(np.isnan(avg), off, np.where(np.isnan(off), avg, avg + LAG_EMA * (off - avg)))
+        tr.n_resid += 1
+
+    def _judged(self, now: float, timeout: float, me: int = -1) -> list[_Track]:
+        """The rotors a sibling is judged against: ok, reporting, with enough statuses averaged."""
+        return [
+            o
+            for j, o in enumerate(self._tracks)
+            if j != me and o.ok and o.resid_avg is not None and o.n_resid >= 5 and now - o.st_t <= timeout
+        ]
+
+    def _accepted(self, sibs: list[_Track]):
+        """Delays consistent with the siblings: near the best of their average residual, or of
+        their newest statuses' (a plant that falls behind shows at once); and the noise scale."""
+        tol = len(sibs) * LAG_ACCEPT * self.limits.max_rpm
+        accepted = np.zeros(LAG_CELLS, dtype=bool)
+        noise = 0.0
+        for total in (np.sum([o.resid_avg for o in sibs], axis=0), np.sum([o.resid for o in sibs], axis=0)):
+            if np.isfinite(total).any():
+                best = float(np.nanmin(total))
+                with np.errstate(invalid="ignore"):
+                    accepted |= total <= best + tol
+                noise = max(noise, best / len(sibs))
+        return accepted, noise
+
+    def _sibling_lag(self, now: float, timeout: float, delta: float) -> float:
+        """The shortest delay the rotors follow at by their average residual, s (0 when their
+        commands stand and every delay fits): the band and frozen checks take it when it exceeds L."""
+        sibs = self._judged(now, timeout)
+        if len(sibs) < FOLLOW_SIBLINGS:
+            return 0.0
+        total = np.sum([o.resid_avg for o in sibs], axis=0)
+        if not np.isfinite(total).any():
+            return 0.0
+        tol = len(sibs) * LAG_ACCEPT * self.limits.max_rpm
+        best = float(np.nanmin(total))
+        with np.errstate(invalid="ignore"):
+            if not np.nanmax(total) > best + tol:
+                return 0.0
+            # the shortest delay that fits: a periodic command fits again a period later
+            return (int(np.flatnonzero(total <= best + tol)[0]) + 1) * delta
+
+    def _follow(self, now: float, me: int, st, timeout: float, delta: float) -> str:
+        """The ``rpm lag`` check (module docstring) of a new status; "" when it passes or cannot judge."""
+        lim = self.limits
+        tr = self._tracks[me]
+        sibs = self._judged(now, timeout, me)
+        verdict = ""
+        if tr.resid is not None and len(sibs) >= FOLLOW_SIBLINGS:
+            accepted, noise = self._accepted(sibs)
+            mine = tr.resid[accepted]
+            mine = mine[~np.isnan(mine)]
+            if mine.size and float(mine.min()) > max(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise):
+                ks = np.flatnonzero(accepted)
+                verdict = (
+                    f"rpm lag: {st.rpm} does not follow the command at the siblings' delay "
+                    f"{ks[0] * delta:.2f}..{ks[-1] * delta:.2f} s (off by {float(mine.min()):.0f} rpm)"
+                )
+        tr.follow_bad = tr.follow_bad + 1 if verdict else 0
+        return verdict
 
     def _frozen(self, now: float, st, tr: _Track, latency: float) -> str:
         """The ``rpm frozen`` check (module docstring); "" when it passes or cannot judge."""
@@ -263,6 +411,8 @@ class HealthMonitor:
         frozen = self._frozen(now, st, tr, latency)
         if frozen:
             return frozen
+        if tr.follow:
+            return tr.follow
         lo, hi = self._band(tr, st.t - latency)
         off = max(lo - st.rpm, st.rpm - hi, 0.0)
         tol = lim.rpm_tolerance * (1.0 if tr.ok else RECOVER_TOLERANCE)
@@ -276,7 +426,8 @@ class HealthMonitor:
             tr.good_since = None
             if tr.bad_since is None:
                 tr.bad_since = now
-            if tr.ok and (reason == "silent" or now - tr.bad_since >= lim.fault_time_s):
+            at_once = reason == "silent" or (reason.startswith("rpm lag") and tr.follow_bad >= FOLLOW_STATUSES)
+            if tr.ok and (at_once or now - tr.bad_since >= lim.fault_time_s):
                 tr.ok, tr.reason, tr.since = False, reason, now
                 tr.failures += 1
             elif not tr.ok:
