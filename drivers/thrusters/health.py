@@ -203,10 +203,11 @@ class HealthMonitor:
         counts = tuple(tr.count for tr in tracks)
         for i in new:
             tracks[i].snap = counts
-        if lim.max_rpm > 0:
+        if lim.max_rpm > 0 and new:
+            judged, avg, last = self._siblings(now, timeout)
             for i in new:
-                tracks[i].follow = self._follow(now, i, status[i], timeout, delta)
-            self._lag = self._sibling_lag(now, timeout, delta)
+                tracks[i].follow = self._follow(i, status[i], delta, judged, (avg, last))
+            self._lag = self._sibling_lag(len(judged), avg, delta)
         out = []
         for i, tr in enumerate(tracks):
             st = status[i]
@@ -286,12 +287,9 @@ class HealthMonitor:
         lo_c, hi_c, num = tr.cells
         r = len(num)
         ms = math.floor(st.t / delta) - np.arange(LAG_CELLS)
-        k0, k1 = ms % r, (ms - 1) % r
-        prev = num[k1] == ms - 1
-        lo = np.where(prev, np.minimum(lo_c[k0], lo_c[k1]), lo_c[k0])
-        hi = np.where(prev, np.maximum(hi_c[k0], hi_c[k1]), hi_c[k0])
-        off = np.maximum(np.maximum(lo - st.rpm, st.rpm - hi), 0.0)
-        off[num[k0] != ms] = np.nan
+        k = ms % r  # a cell holds the band in force at its start and every later one in it
+        off = np.maximum(np.maximum(lo_c[k] - st.rpm, st.rpm - hi_c[k]), 0.0)
+        off[num[k] != ms] = np.nan
         tr.resid = off
         if tr.resid_avg is None:
             tr.resid_avg = off.copy()
@@ -301,38 +299,27 @@ class HealthMonitor:
                 tr.resid_avg = np.where(np.isnan(avg), off, np.where(np.isnan(off), avg, avg + LAG_EMA * (off - avg)))
         tr.n_resid += 1
 
-    def _judged(self, now: float, timeout: float, me: int = -1) -> list[_Track]:
-        """The rotors a sibling is judged against: ok, reporting, with enough statuses averaged."""
-        return [
-            o
+    def _siblings(self, now: float, timeout: float) -> tuple[list[int], Any, Any]:
+        """The rotors judged against each other (ok, reporting, with enough statuses averaged)
+        and the sums over them of their average residual and of their newest status's, per delay."""
+        judged = [
+            j
             for j, o in enumerate(self._tracks)
-            if j != me and o.ok and o.resid_avg is not None and o.n_resid >= 5 and now - o.st_t <= timeout
+            if o.ok and o.resid_avg is not None and o.st_t is not None and o.n_resid >= 5 and now - o.st_t <= timeout
         ]
+        if not judged:
+            return judged, None, None
+        avg = np.sum([self._tracks[j].resid_avg for j in judged], axis=0)
+        last = np.sum([self._tracks[j].resid for j in judged], axis=0)
+        return judged, avg, last
 
-    def _accepted(self, sibs: list[_Track]):
-        """Delays consistent with the siblings: near the best of their average residual, or of
-        their newest statuses' (a plant that falls behind shows at once); and the noise scale."""
-        tol = len(sibs) * LAG_ACCEPT * self.limits.max_rpm
-        accepted = np.zeros(LAG_CELLS, dtype=bool)
-        noise = 0.0
-        for total in (np.sum([o.resid_avg for o in sibs], axis=0), np.sum([o.resid for o in sibs], axis=0)):
-            if np.isfinite(total).any():
-                best = float(np.nanmin(total))
-                with np.errstate(invalid="ignore"):
-                    accepted |= total <= best + tol
-                noise = max(noise, best / len(sibs))
-        return accepted, noise
-
-    def _sibling_lag(self, now: float, timeout: float, delta: float) -> float:
-        """The shortest delay the rotors follow at by their average residual, s (0 when their
-        commands stand and every delay fits): the band and frozen checks take it when it exceeds L."""
-        sibs = self._judged(now, timeout)
-        if len(sibs) < FOLLOW_SIBLINGS:
+    def _sibling_lag(self, n: int, total, delta: float) -> float:
+        """The shortest delay the rotors follow at by their summed average residual ``total`` over
+        ``n`` rotors, s (0 when their commands stand and every delay fits): the band and frozen
+        checks take it when it exceeds L."""
+        if n < FOLLOW_SIBLINGS or not np.isfinite(total).any():
             return 0.0
-        total = np.sum([o.resid_avg for o in sibs], axis=0)
-        if not np.isfinite(total).any():
-            return 0.0
-        tol = len(sibs) * LAG_ACCEPT * self.limits.max_rpm
+        tol = n * LAG_ACCEPT * self.limits.max_rpm
         best = float(np.nanmin(total))
         with np.errstate(invalid="ignore"):
             if not np.nanmax(total) > best + tol:
@@ -340,14 +327,29 @@ class HealthMonitor:
             # the shortest delay that fits: a periodic command fits again a period later
             return (int(np.flatnonzero(total <= best + tol)[0]) + 1) * delta
 
-    def _follow(self, now: float, me: int, st, timeout: float, delta: float) -> str:
-        """The ``rpm lag`` check (module docstring) of a new status; "" when it passes or cannot judge."""
+    def _follow(self, me: int, st, delta: float, judged: list[int], sums: tuple) -> str:
+        """The ``rpm lag`` check (module docstring) of a new status against the other judged
+        rotors (``sums``: their residual sums over all of ``judged``); "" when it passes or
+        cannot judge."""
         lim = self.limits
         tr = self._tracks[me]
-        sibs = self._judged(now, timeout, me)
+        n = len(judged) - (me in judged)
         verdict = ""
-        if tr.resid is not None and len(sibs) >= FOLLOW_SIBLINGS:
-            accepted, noise = self._accepted(sibs)
+        if tr.resid is not None and n >= FOLLOW_SIBLINGS:
+            tol = n * LAG_ACCEPT * lim.max_rpm
+            accepted = np.zeros(LAG_CELLS, dtype=bool)
+            noise = 0.0
+            # near the best of the siblings' average residual, or of their newest statuses' (a plant
+            # that falls behind shows there at once)
+            for total, own in zip(sums, (tr.resid_avg, tr.resid), strict=True):
+                if me in judged:
+                    with np.errstate(invalid="ignore"):
+                        total = total - own
+                if np.isfinite(total).any():
+                    best = float(np.nanmin(total))
+                    with np.errstate(invalid="ignore"):
+                        accepted |= total <= best + tol
+                    noise = max(noise, best / n)
             mine = tr.resid[accepted]
             mine = mine[~np.isnan(mine)]
             if mine.size and float(mine.min()) > max(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise):

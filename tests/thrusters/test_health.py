@@ -334,3 +334,110 @@ def test_a_frozen_rpm_is_judged_on_every_status_even_while_it_leaves_the_band():
         if failed_at is None and not h[0].ok:
             failed_at = t
     assert failed_at is not None and failed_at <= 2.0 + LIM.status_latency_s + FROZEN_SPAN_S + LIM.fault_time_s + 0.2
+
+
+class _Plant:
+    """Eight rotors behind the commands: each follows the command in force at ``t − delay(t)``
+    through its own first-order spin-up (``taus``, s, at most the accepted ``rpm_tau_s``);
+    ``stuck``: (rotor, t) from which it keeps its speed. Statuses are stamped on receipt."""
+
+    def __init__(self, taus, delay, stuck=None):
+        self.taus, self.delay, self.stuck = taus, delay, stuck
+        self.history = []  # (t, commands) sent
+        self.u = [0.0] * 8
+        self.t_plant = None
+
+    def command(self, t, u):
+        self.history.append((t, list(u)))
+
+    def _in_force(self, tp):
+        c = [0.0] * 8
+        for t, u in self.history:
+            if t > tp:
+                break
+            c = u
+        return c
+
+    def status(self, t):
+        tp = t - self.delay(t)
+        if self.t_plant is not None and tp > self.t_plant:
+            c, dt = self._in_force(tp), tp - self.t_plant
+            for e in range(8):
+                if self.stuck is None or e != self.stuck[0] or t < self.stuck[1]:
+                    self.u[e] += (c[e] - self.u[e]) * (1.0 - math.exp(-dt / self.taus[e]))
+        self.t_plant = tp if self.t_plant is None else max(self.t_plant, tp)
+        return [good(t, x) for x in self.u]
+
+
+def _fly(plant, commands, t1, min_timeout, dt=0.1):
+    """Every dt up to t1: read the statuses, judge them against the commands sent so far, send
+    ``commands(t)`` (eight values), as the daemon's cycle does; yields (t, health)."""
+    m = HealthMonitor(8, LIM)
+    t, sent = 0.0, [0.0] * 8
+    while t <= t1 + 1e-9:
+        h = m.update(t, plant.status(t), sent, min_timeout)
+        sent = commands(t)
+        plant.command(t, sent)
+        yield t, h
+        t += dt
+
+
+def _sweep(t):
+    """Every rotor's command moves: a slow sweep plus an irregular chatter (a sliding-mode law),
+    each its own."""
+    k = round(t * 10)
+    return [
+        0.6 * math.sin(0.9 * t + e) + (0.2 if (math.sin(12.9898 * k + 78.233 * e) * 43758.5) % 1 > 0.5 else -0.2)
+        for e in range(8)
+    ]
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+def test_a_stuck_rotor_fails_at_its_siblings_delay_not_the_floor(min_timeout):
+    """Stuck at -0.8 (saturated) at t = 2 s, its command reverses at 2.5 s; the siblings follow
+    one cycle late: "rpm lag" within 2 statuses + a cycle of the move, whatever the clock's floor
+    (before: fault_time + L, 1.2 s at min_timeout 1 s)."""
+    plant = _Plant([0.1] * 8, lambda t: 0.1, stuck=(0, 2.0))
+
+    def commands(t):
+        u = _sweep(t)
+        u[0] = -0.8 if t < 2.5 - 1e-9 else 0.8
+        return u
+
+    failed_at = None
+    for t, h in _fly(plant, commands, 5.0, min_timeout):
+        assert all(x.ok for x in h[1:]), (t, h)
+        if failed_at is None and not h[0].ok:
+            failed_at, reason = t, h[0].reason
+    assert failed_at is not None and failed_at <= 2.5 + 0.1 + 3 * 0.1 + 1e-9, failed_at
+    assert reason.startswith("rpm"), reason
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+@pytest.mark.parametrize("late_real", [0.1, 0.3])
+def test_a_plant_running_late_fails_no_rotor(min_timeout, late_real):
+    """From t = 3 s the plant runs at half speed until it is ``late_real`` s of real time behind
+    the clock (×10 on a sped-up clock, min_timeout 1 s), then keeps up: every status still comes,
+    only late. The siblings show the delay, so no rotor is judged on commands it had not received."""
+    speedup = 10.0 if min_timeout else 1.0
+    late = late_real * speedup
+
+    def delay(t):
+        return 0.1 + min(late, 0.5 * max(0.0, t - 3.0))
+
+    plant = _Plant([0.05, 0.1, 0.2, 0.15, 0.1, 0.05, 0.2, 0.1], delay)
+    for t, h in _fly(plant, _sweep, 3.0 + 2.0 * late + 6.0, min_timeout):
+        assert all(x.ok for x in h), (t, h)
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+@pytest.mark.parametrize("seed", range(3))
+def test_healthy_rotors_with_jittering_delivery_are_never_judged_off(seed, min_timeout):
+    """Each status reflects the command of 0-3 cycles ago at random (a loaded host), spin-ups
+    between 0.02 s and rpm_tau_s, every command moving: no rotor fails."""
+    import random
+
+    rng = random.Random(seed)
+    plant = _Plant([rng.uniform(0.02, LIM.rpm_tau_s) for _ in range(8)], lambda t: rng.choice((0.0, 0.1, 0.2, 0.3)))
+    for t, h in _fly(plant, _sweep, 20.0, min_timeout):
+        assert all(x.ok for x in h), (t, h)
