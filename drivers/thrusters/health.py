@@ -59,6 +59,7 @@ failure doubles its rejoin time (no flapping).
 from __future__ import annotations
 
 import math
+import warnings
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -139,14 +140,8 @@ class _Track:
     count: int = 0  # statuses counted (seq steps; 1 per new status without seq)
     period: float | None = None  # its report period, s (mean of recent statuses)
     snap: tuple | None = None  # every ESC's count when this one's last status was counted
-    cells: Any = None  # rpm-lag check: per time cell of Δ (lo, hi) band and the cell's number
-    cell_last: int | None = None  # number of the newest cell
-    resid: Any = None  # off-band residual per delay of the newest status, rpm (NaN: no history)
-    resid_avg: Any = None  # its average over recent statuses
-    n_resid: int = 0  # statuses averaged
     follow: str = ""  # the rpm lag verdict of the newest status
     follow_bad: int = 0  # consecutive statuses it was off
-    cell_prev: tuple = (0.0, 0.0)  # the band (lo, hi) of the previous update: in force at a new cell's start
 
 
 class HealthMonitor:
@@ -157,7 +152,7 @@ class HealthMonitor:
         self.limits = limits
         self._tracks = [_Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096)) for _ in range(n)]
         self._delta = math.nan  # the rpm lag check's cell, s (L/LAG_STEPS)
-        self._lag = 0.0  # the delay all rotors follow at, s, when it exceeds L (0 otherwise)
+        self._lag_reset()
 
     def update(
         self, now: float, status: Sequence[Any], commands: Sequence[float], min_timeout: float = 0.0
@@ -182,8 +177,7 @@ class HealthMonitor:
         delta = latency / LAG_STEPS
         if delta != self._delta:
             self._delta = delta
-            for tr in self._tracks:
-                tr.cells, tr.cell_last, tr.resid, tr.resid_avg, tr.n_resid, tr.follow = None, None, None, None, 0, ""
+            self._lag_reset()
         tracks = self._tracks
         new = []
         for i, tr in enumerate(tracks):
@@ -194,20 +188,17 @@ class HealthMonitor:
             tr.rpm_command = lim.max_rpm * u
             tr.rpm_expected += (tr.rpm_command - tr.rpm_expected) * a
             self._remember(now, tr, max(timeout, FROZEN_SPAN_S) + LAG_CELLS * delta)
-            if lim.max_rpm > 0:
-                self._cell(now, tr, delta)
             if self._count(status[i], tr, timeout):
                 new.append(i)
-                if lim.max_rpm > 0:
-                    self._residual(status[i], tr, delta)
+        if lim.max_rpm > 0:
+            self._cell(now, delta)
+            if new:
+                self._residual(new, [status[i] for i in new], delta)
         counts = tuple(tr.count for tr in tracks)
         for i in new:
             tracks[i].snap = counts
         if lim.max_rpm > 0 and new:
-            judged, avg, last = self._siblings(now, timeout)
-            for i in new:
-                tracks[i].follow = self._follow(i, status[i], delta, judged, (avg, last))
-            self._lag = self._sibling_lag(len(judged), avg, delta)
+            self._follow(now, new, [status[i] for i in new], timeout, delta)
         out = []
         for i, tr in enumerate(tracks):
             st = status[i]
@@ -258,108 +249,112 @@ class HealthMonitor:
                 break
         return lo, hi
 
-    @staticmethod
-    def _cell(now: float, tr: _Track, delta: float) -> None:
-        """Record this update's band in the time cell of ``now`` (a new cell starts with the band
-        in force at its start; cells the updates skipped hold it too)."""
+    def _lag_reset(self) -> None:
+        """Forget the rpm lag check's history (a new cell size)."""
+        r, n = LAG_CELLS + 4, self.n
+        self._lag = 0.0  # the shortest delay the rotors follow at, s (0: their commands stand)
+        self._cell_lo = np.full((n, r), np.inf)  # per rotor and time cell of Δ: the band's lo, rpm
+        self._cell_hi = np.full((n, r), -np.inf)  # ... and hi
+        self._cell_num = np.full(r, -1, dtype=np.int64)  # the cell's number (time / Δ)
+        self._cell_last: int | None = None
+        self._cell_prev = (np.zeros(n), np.zeros(n))  # the previous update's band: in force at a new cell's start
+        self._resid = np.full((n, LAG_CELLS), np.nan)  # off-band residual per delay of the newest status, rpm
+        self._resid_avg = np.full((n, LAG_CELLS), np.nan)  # ... averaged over recent statuses
+        self._n_resid = np.zeros(n, dtype=np.int64)  # statuses averaged
+
+    def _cell(self, now: float, delta: float) -> None:
+        """Record this update's bands in the time cell of ``now`` (a new cell starts with the
+        band in force at its start; cells the updates skipped hold it too)."""
         r = LAG_CELLS + 4
-        if tr.cells is None:
-            tr.cells = (np.full(r, np.inf), np.full(r, -np.inf), np.full(r, -1, dtype=np.int64))
-        lo_c, hi_c, num = tr.cells
-        lo, hi = sorted((tr.rpm_command, tr.rpm_expected))
+        c, e = (np.array([getattr(tr, k) for tr in self._tracks]) for k in ("rpm_command", "rpm_expected"))
+        lo, hi = np.minimum(c, e), np.maximum(c, e)
         n = math.floor(now / delta)
-        if tr.cell_last is None or n > tr.cell_last:
-            first = n if tr.cell_last is None else max(tr.cell_last + 1, n - r + 1)
-            plo, phi = (lo, hi) if tr.cell_last is None else tr.cell_prev
-            for m in range(first, n + 1):
-                k = m % r
-                lo_c[k], hi_c[k], num[k] = plo, phi, m
-            tr.cell_last = n
-        k = tr.cell_last % r
-        lo_c[k], hi_c[k] = min(lo_c[k], lo), max(hi_c[k], hi)
-        tr.cell_prev = (lo, hi)
+        last = self._cell_last
+        if last is None or n > last:
+            plo, phi = (lo, hi) if last is None else self._cell_prev
+            for m in range(n if last is None else max(last + 1, n - r + 1), n + 1):
+                self._cell_lo[:, m % r], self._cell_hi[:, m % r], self._cell_num[m % r] = plo, phi, m
+            self._cell_last = last = n
+        k = last % r
+        self._cell_lo[:, k] = np.minimum(self._cell_lo[:, k], lo)
+        self._cell_hi[:, k] = np.maximum(self._cell_hi[:, k], hi)
+        self._cell_prev = (lo, hi)
 
-    @staticmethod
-    def _residual(st, tr: _Track, delta: float) -> None:
-        """Off-band residual of a new status at every candidate delay (NaN where no history)."""
-        if tr.cells is None:
-            return
-        lo_c, hi_c, num = tr.cells
-        r = len(num)
-        ms = math.floor(st.t / delta) - np.arange(LAG_CELLS)
+    def _residual(self, rows: list[int], sts: list, delta: float) -> None:
+        """Off-band residual of the new statuses ``sts`` of rotors ``rows`` at every candidate
+        delay (NaN where no history), and its running average."""
+        r = LAG_CELLS + 4
+        ms = np.array([math.floor(st.t / delta) for st in sts])[:, None] - np.arange(LAG_CELLS)
         k = ms % r  # a cell holds the band in force at its start and every later one in it
-        off = np.maximum(np.maximum(lo_c[k] - st.rpm, st.rpm - hi_c[k]), 0.0)
-        off[num[k] != ms] = np.nan
-        tr.resid = off
-        if tr.resid_avg is None:
-            tr.resid_avg = off.copy()
+        rpm = np.array([float(st.rpm) for st in sts])[:, None]
+        ix = np.array(rows)[:, None]
+        off = np.maximum(np.maximum(self._cell_lo[ix, k] - rpm, rpm - self._cell_hi[ix, k]), 0.0)
+        off[self._cell_num[k] != ms] = np.nan
+        avg = self._resid_avg[rows]
+        with np.errstate(invalid="ignore"):
+            avg = np.where(np.isnan(avg), off, np.where(np.isnan(off), avg, avg + LAG_EMA * (off - avg)))
+        self._resid[rows], self._resid_avg[rows] = off, avg
+        self._n_resid[rows] += 1
+
+    def _follow(self, now: float, rows: list[int], sts: list, timeout: float, delta: float) -> None:
+        """The ``rpm lag`` check (module docstring) of the new statuses ``sts`` of rotors ``rows``,
+        each against the other judged rotors (ok, reporting, with enough statuses averaged); and
+        the shortest delay they all follow at (``_lag``)."""
+        lim = self.limits
+        tracks = self._tracks
+        judged = np.array([tr.ok and tr.st_t is not None and now - tr.st_t <= timeout for tr in tracks]) & (
+            self._n_resid >= 5
+        )
+        n_all = int(judged.sum())
+        verdicts = [""] * len(rows)
+        if n_all >= FOLLOW_SIBLINGS:
+            mine_in = judged[rows][:, None]
+            n = (n_all - mine_in[:, 0]).astype(float)
+            tol = (n * LAG_ACCEPT * lim.max_rpm)[:, None]
+            accepted = np.zeros((len(rows), LAG_CELLS), dtype=bool)
+            noise = np.zeros(len(rows))
+            # near the best of the siblings' average residual, or of their newest statuses' (a plant
+            # that falls behind shows there at once)
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: no history yet
+                avg_sum = self._resid_avg[judged].sum(axis=0)
+                self._lag = self._shortest_lag(avg_sum, n_all, delta)
+                for total, own in (
+                    (avg_sum, self._resid_avg[rows]),
+                    (self._resid[judged].sum(axis=0), self._resid[rows]),
+                ):
+                    sib = total[None, :] - np.where(mine_in, own, 0.0)
+                    best = np.nanmin(sib, axis=1)
+                    accepted |= sib <= (best[:, None] + tol)
+                    noise = np.fmax(noise, best / n)
+            mine = np.where(accepted & ~np.isnan(self._resid[rows]), self._resid[rows], np.inf).min(axis=1)
+            bad = (
+                np.isfinite(mine)
+                & (n >= FOLLOW_SIBLINGS)
+                & (mine > np.fmax(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise))
+            )
+            for j in np.flatnonzero(bad):
+                ks = np.flatnonzero(accepted[j])
+                verdicts[j] = (
+                    f"rpm lag: {sts[j].rpm} does not follow the command at the siblings' delay "
+                    f"{ks[0] * delta:.2f}..{ks[-1] * delta:.2f} s (off by {mine[j]:.0f} rpm)"
+                )
         else:
-            avg = tr.resid_avg
-            with np.errstate(invalid="ignore"):
-                tr.resid_avg = np.where(np.isnan(avg), off, np.where(np.isnan(off), avg, avg + LAG_EMA * (off - avg)))
-        tr.n_resid += 1
+            self._lag = 0.0
+        for i, v in zip(rows, verdicts, strict=True):
+            tracks[i].follow, tracks[i].follow_bad = v, tracks[i].follow_bad + 1 if v else 0
 
-    def _siblings(self, now: float, timeout: float) -> tuple[list[int], Any, Any]:
-        """The rotors judged against each other (ok, reporting, with enough statuses averaged)
-        and the sums over them of their average residual and of their newest status's, per delay."""
-        judged = [
-            j
-            for j, o in enumerate(self._tracks)
-            if o.ok and o.resid_avg is not None and o.st_t is not None and o.n_resid >= 5 and now - o.st_t <= timeout
-        ]
-        if not judged:
-            return judged, None, None
-        avg = np.sum([self._tracks[j].resid_avg for j in judged], axis=0)
-        last = np.sum([self._tracks[j].resid for j in judged], axis=0)
-        return judged, avg, last
-
-    def _sibling_lag(self, n: int, total, delta: float) -> float:
+    def _shortest_lag(self, total, n: int, delta: float) -> float:
         """The shortest delay the rotors follow at by their summed average residual ``total`` over
         ``n`` rotors, s (0 when their commands stand and every delay fits): the band and frozen
-        checks take it when it exceeds L."""
-        if n < FOLLOW_SIBLINGS or not np.isfinite(total).any():
+        checks take it when it exceeds L. A periodic command fits again a period later."""
+        if not np.isfinite(total).any():
             return 0.0
         tol = n * LAG_ACCEPT * self.limits.max_rpm
         best = float(np.nanmin(total))
-        with np.errstate(invalid="ignore"):
-            if not np.nanmax(total) > best + tol:
-                return 0.0
-            # the shortest delay that fits: a periodic command fits again a period later
-            return (int(np.flatnonzero(total <= best + tol)[0]) + 1) * delta
-
-    def _follow(self, me: int, st, delta: float, judged: list[int], sums: tuple) -> str:
-        """The ``rpm lag`` check (module docstring) of a new status against the other judged
-        rotors (``sums``: their residual sums over all of ``judged``); "" when it passes or
-        cannot judge."""
-        lim = self.limits
-        tr = self._tracks[me]
-        n = len(judged) - (me in judged)
-        verdict = ""
-        if tr.resid is not None and n >= FOLLOW_SIBLINGS:
-            tol = n * LAG_ACCEPT * lim.max_rpm
-            accepted = np.zeros(LAG_CELLS, dtype=bool)
-            noise = 0.0
-            # near the best of the siblings' average residual, or of their newest statuses' (a plant
-            # that falls behind shows there at once)
-            for total, own in zip(sums, (tr.resid_avg, tr.resid), strict=True):
-                if me in judged:
-                    with np.errstate(invalid="ignore"):
-                        total = total - own
-                if np.isfinite(total).any():
-                    best = float(np.nanmin(total))
-                    with np.errstate(invalid="ignore"):
-                        accepted |= total <= best + tol
-                    noise = max(noise, best / n)
-            mine = tr.resid[accepted]
-            mine = mine[~np.isnan(mine)]
-            if mine.size and float(mine.min()) > max(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise):
-                ks = np.flatnonzero(accepted)
-                verdict = (
-                    f"rpm lag: {st.rpm} does not follow the command at the siblings' delay "
-                    f"{ks[0] * delta:.2f}..{ks[-1] * delta:.2f} s (off by {float(mine.min()):.0f} rpm)"
-                )
-        tr.follow_bad = tr.follow_bad + 1 if verdict else 0
-        return verdict
+        if not np.nanmax(total) > best + tol:
+            return 0.0
+        return (int(np.flatnonzero(total <= best + tol)[0]) + 1) * delta
 
     def _frozen(self, now: float, st, tr: _Track, latency: float) -> str:
         """The ``rpm frozen`` check (module docstring); "" when it passes or cannot judge."""
