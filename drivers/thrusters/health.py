@@ -40,17 +40,22 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   command history at every candidate delay ``d = k·Δ`` (``Δ = L/LAG_STEPS``, ``k < LAG_CELLS``,
   so delays up to ``LAG_CELLS/LAG_STEPS·L``: a plant running far behind the clock is measured,
   not assumed), giving an off-band residual per delay, averaged per rotor over its recent
-  statuses. The delays consistent with the healthy siblings (their summed residual within
-  ``LAG_ACCEPT·max_rpm`` per sibling of its minimum) are the accepted set; a rotor is bad when
+  statuses. The delays consistent with the healthy siblings (their summed average residual, or
+  their newest statuses' so that a plant falling behind shows at once, within ``LAG_ACCEPT·max_rpm``
+  per sibling of its minimum) are the accepted set; a rotor is bad when
   its newest status lies off its band at every accepted delay by more than
   ``max(FOLLOW_MIN·max_rpm, FOLLOW_NOISE·`` the siblings' mean residual there``)``. A stuck
   rotor fails once its command moves away, at the siblings' delay and without the sped-up
   clock's floor; a rotor that follows at the siblings' delay has no residual. With fewer than
   ``FOLLOW_SIBLINGS`` judged siblings it is not judged; siblings whose commands stand accept
-  every delay (then only a rotor off its band at every delay is bad).
+  every delay (then only a rotor off its band at every delay is bad). When the rotors all follow
+  at a delay longer than ``L`` (a plant far behind the clock), the band and frozen checks take
+  that delay as their ``L``: the shortest one their average residual fits (a periodic command
+  fits again a period later).
 
 A thruster fails when it has been bad for ``fault_time_s`` (silence counts at once: its timeout
-or its missing periods are its debounce) and rejoins when it has been good for
+or its missing periods are its debounce; so does the rpm lag check after ``FOLLOW_STATUSES``
+consecutive statuses off at every delay the siblings accept) and rejoins when it has been good for
 ``rejoin_time_s``. While it is out, "good" is stricter for the rpm (``RECOVER_TOLERANCE`` of
 ``rpm_tolerance``: a rotor stuck at a low speed does not pass for an idle one), and each new
 failure doubles its rejoin time (no flapping).

@@ -441,3 +441,17 @@ def test_healthy_rotors_with_jittering_delivery_are_never_judged_off(seed, min_t
     plant = _Plant([rng.uniform(0.02, LIM.rpm_tau_s) for _ in range(8)], lambda t: rng.choice((0.0, 0.1, 0.2, 0.3)))
     for t, h in _fly(plant, _sweep, 20.0, min_timeout):
         assert all(x.ok for x in h), (t, h)
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+def test_one_status_off_at_the_siblings_delay_is_no_failure(min_timeout):
+    """One wild status (a glitch on the bus) is off at every delay, but the rpm lag check needs
+    FOLLOW_STATUSES in a row; the next status follows again."""
+
+    class Glitch(_Plant):
+        def status(self, t):
+            st = super().status(t)
+            return [replace(st[0], rpm=-st[0].rpm - 3000)] + st[1:] if abs(t - 5.1) < 1e-9 else st
+
+    for t, h in _fly(Glitch([0.1] * 8, lambda t: 0.1), _sweep, 8.0, min_timeout):
+        assert all(x.ok for x in h), (t, h)
