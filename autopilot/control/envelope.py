@@ -184,6 +184,26 @@ def _stop_speed(d, a, dt):
     return a * (np.sqrt(dt * dt + 2.0 * d / a) - dt)
 
 
+def _clamp4(env: Envelope, q, fb) -> list:
+    """:func:`clamp_position` on floats: ``q`` 4 floats (a non-finite entry takes the finite
+    ``fb``'s), returns a list; the same operations in the same order (the same bits)."""
+    p = [qi if math.isfinite(qi) else fi for qi, fi in zip(q, fb, strict=True)]
+    p[2] = min(max(p[2], env.min_depth), env.max_depth)
+    r = math.hypot(p[0], p[1])
+    if r > env.radius:
+        k = env.radius / r
+        p[0] *= k
+        p[1] *= k
+    p[3] = wrap_angle(p[3])
+    return p
+
+
+def _stop1(d: float, a: float, dt: float) -> float:
+    """:func:`_stop_speed` of one axis, on floats."""
+    d = max(d, 0.0)
+    return a * (math.sqrt(dt * dt + 2.0 * d / a) - dt)
+
+
 def limit(env: Envelope, st: LimiterState, eta_req, eta_dot_req, dt: float, rest=None):
     """One cycle of the limiter: returns (new state, η_r, η̇_r, η̈_r).
 
@@ -205,43 +225,55 @@ def limit(env: Envelope, st: LimiterState, eta_req, eta_dot_req, dt: float, rest
     p, v = st.eta_r, st.eta_r_dot
     if not (math.isfinite(dt) and dt > 0):
         return st, p.copy(), v.copy(), np.zeros(4)
-    req = clamp_position(env, eta_req, fallback=p)
-    w = vec4(eta_dot_req, "eta_dot")
-    w = np.clip(np.where(np.isfinite(w), w, 0.0), -vmax, vmax)
+    # on floats, axis by axis: numpy's per-call overhead on 4-vectors was most of the cost (the
+    # operations and their order are those of the array form; tests/test_envelope_scalar.py)
+    V, A = vmax.tolist(), amax.tolist()
+    P, Vp = p.tolist(), v.tolist()
+    req = _clamp4(env, vec4(eta_req, "eta").tolist(), P)
+    W = [
+        min(max(q if math.isfinite(q) else 0.0, -m), m)
+        for q, m in zip(vec4(eta_dot_req, "eta_dot").tolist(), V, strict=True)
+    ]
     # position error if the reference moved at the requested rate (ψ the short way round)
-    e = req - (p + 0.5 * (v + w) * dt)
-    e[3] = float(wrap_angle(e[3]))
-    vb = _stop_speed(np.abs(e), 0.5 * amax, dt)  # half: the request's own braking needs the rest
-    corr = np.clip(TRACK_GAIN * e / dt, -vb, vb)
-    v_des = w + corr
+    e = [req[i] - (P[i] + 0.5 * (Vp[i] + W[i]) * dt) for i in range(4)]
+    e[3] = wrap_angle(e[3])
+    v_des = []
+    for i in range(4):
+        vb = _stop1(abs(e[i]), 0.5 * A[i], dt)  # half: the request's own braking needs the rest
+        v_des.append(W[i] + min(max(TRACK_GAIN * e[i] / dt, -vb), vb))
     if rest is not None:  # approach the rest point no faster than braking at max_accel allows
-        r = clamp_position(env, rest, fallback=req)
-        d = r - p
-        d[3] = float(wrap_angle(d[3]))
-        given = np.isfinite(np.asarray(rest, dtype=float).reshape(-1))
-        cap = _stop_speed(np.abs(d) - np.sign(d) * v * 0.5 * dt, amax, dt)
-        # and monotonically: ahead of a slower request, wait for it rather than go back
-        v_des = np.where(given & (d > 0), np.clip(v_des, 0.0, cap), v_des)
-        v_des = np.where(given & (d < 0), np.clip(v_des, -cap, 0.0), v_des)
-    v_new = np.clip(v_des, v - amax * dt, v + amax * dt)
-    v_new = np.clip(v_new, -vmax, vmax)
+        rq = vec4(rest, "eta").tolist()
+        r = _clamp4(env, rq, req)
+        d = [r[i] - P[i] for i in range(4)]
+        d[3] = wrap_angle(d[3])
+        for i in range(4):
+            if not math.isfinite(rq[i]):
+                continue
+            sgn = 1.0 if d[i] > 0 else -1.0 if d[i] < 0 else 0.0
+            cap = _stop1(abs(d[i]) - sgn * Vp[i] * 0.5 * dt, A[i], dt)
+            # and monotonically: ahead of a slower request, wait for it rather than go back
+            if d[i] > 0:
+                v_des[i] = min(max(v_des[i], 0.0), cap)
+            elif d[i] < 0:
+                v_des[i] = min(max(v_des[i], -cap), 0.0)
+    vn = [min(max(v_des[i], Vp[i] - A[i] * dt), Vp[i] + A[i] * dt) for i in range(4)]
+    vn = [min(max(vn[i], -V[i]), V[i]) for i in range(4)]
     # depth: can still stop before either bound (D = margin − v·dt/2, see _stop_speed)
-    up = _stop_speed(env.max_depth - p[2] - 0.5 * v[2] * dt, amax[2], dt)
-    down = _stop_speed(p[2] - env.min_depth + 0.5 * v[2] * dt, amax[2], dt)
-    v_new[2] = min(max(v_new[2], -down), up)
+    up = _stop1(env.max_depth - P[2] - 0.5 * Vp[2] * dt, A[2], dt)
+    down = _stop1(P[2] - env.min_depth + 0.5 * Vp[2] * dt, A[2], dt)
+    vn[2] = min(max(vn[2], -down), up)
     # horizontal: |v| against the radial margin; blend towards straight braking if needed
-    a_h = float(min(amax[0], amax[1]))
-    s_max = float(_stop_speed(env.radius - math.hypot(p[0], p[1]) - 0.5 * math.hypot(v[0], v[1]) * dt, a_h, dt))
-    vh = v_new[:2]
-    if math.hypot(vh[0], vh[1]) > s_max:
-        sv = math.hypot(v[0], v[1])
+    a_h = min(A[0], A[1])
+    s_max = _stop1(env.radius - math.hypot(P[0], P[1]) - 0.5 * math.hypot(Vp[0], Vp[1]) * dt, a_h, dt)
+    if math.hypot(vn[0], vn[1]) > s_max:
+        sv = math.hypot(Vp[0], Vp[1])
         brake = v[:2] * max(0.0, 1.0 - a_h * dt / sv) if sv > 0 else np.zeros(2)
-        v_new[:2] = _towards(brake, vh, s_max)
-    p_new = p + 0.5 * (v + v_new) * dt
-    p_new = clamp_position(env, p_new, fallback=p)  # rounding only: the invariant keeps it inside
-    a = np.clip((v_new - v) / dt, -amax, amax)
-    out = LimiterState(p_new, v_new)
-    return out, p_new.copy(), v_new.copy(), a
+        vn[0], vn[1] = _towards(brake, np.array(vn[:2]), s_max).tolist()
+    p_new = _clamp4(env, [P[i] + 0.5 * (Vp[i] + vn[i]) * dt for i in range(4)], P)  # rounding only
+    a = np.array([min(max((vn[i] - Vp[i]) / dt, -A[i]), A[i]) for i in range(4)])
+    p_arr, v_arr = np.array(p_new), np.array(vn)
+    out = LimiterState(p_arr, v_arr)
+    return out, p_arr.copy(), v_arr.copy(), a
 
 
 def _towards(b: np.ndarray, c: np.ndarray, s_max: float) -> np.ndarray:
