@@ -215,48 +215,54 @@ class TransferReassembler:
         FrameError
             Empty frame, missing start of transfer, wrong toggle or transfer ID, CRC mismatch.
         """
-        cid = parse_can_id(can_id)
-        if cid.service or cid.source_node_id == 0 or cid.dtid not in self._seeds:
+        # parse_can_id inline (this runs for every received frame): a service frame, an
+        # anonymous message (source 0) and an unknown DTID are ignored
+        source = can_id & 0x7F
+        if can_id & 0x80 or source == 0:
+            return None
+        dtid = (can_id >> 8) & 0xFFFF
+        seed = self._seeds.get(dtid)
+        if seed is None:
             return None
         if not data:
             raise FrameError(f"empty DroneCAN frame, CAN ID 0x{can_id:08X}")
         tail = data[-1]
         tid = tail & 0x1F
-        key = (cid.dtid, cid.source_node_id)
+        key = (dtid, source)
         if tail & _SOT:
             if tail & _EOT:  # single frame
                 self._sessions.pop(key, None)
                 if tail & _TOGGLE:
-                    raise FrameError(f"toggle set on a single-frame transfer, DTID {cid.dtid}")
-                return Transfer(cid.dtid, cid.source_node_id, cid.priority, tid, bytes(data[:-1]))
+                    raise FrameError(f"toggle set on a single-frame transfer, DTID {dtid}")
+                return Transfer(dtid, source, (can_id >> 24) & 0x1F, tid, bytes(data[:-1]))
             if tail & _TOGGLE:
                 self._sessions.pop(key, None)
-                raise FrameError(f"toggle set on the first frame, DTID {cid.dtid}")
+                raise FrameError(f"toggle set on the first frame, DTID {dtid}")
             session = _Session(tid)
             self._sessions[key] = session
         else:
             session = self._sessions.get(key)
             if session is None:
-                raise FrameError(f"frame without start of transfer, DTID {cid.dtid} from {cid.source_node_id}")
+                raise FrameError(f"frame without start of transfer, DTID {dtid} from {source}")
             if tid != session.tid or (tail & _TOGGLE) != session.toggle:
                 del self._sessions[key]
-                raise FrameError(f"toggle or transfer ID out of sequence, DTID {cid.dtid} from {cid.source_node_id}")
+                raise FrameError(f"toggle or transfer ID out of sequence, DTID {dtid} from {source}")
         session.buf += data[:-1]
         session.toggle ^= _TOGGLE
         if not tail & _EOT:
             if len(session.buf) > 256:
                 del self._sessions[key]
-                raise FrameError(f"transfer too long, DTID {cid.dtid}")
+                raise FrameError(f"transfer too long, DTID {dtid}")
             return None
         del self._sessions[key]
         buf = session.buf
         if len(buf) < 3:
-            raise FrameError(f"multi-frame transfer shorter than its CRC, DTID {cid.dtid}")
+            raise FrameError(f"multi-frame transfer shorter than its CRC, DTID {dtid}")
         crc = buf[0] | (buf[1] << 8)
         payload = bytes(buf[2:])
-        if crc16_ccitt(payload, self._seeds[cid.dtid]) != crc:
-            raise FrameError(f"transfer CRC mismatch, DTID {cid.dtid} from {cid.source_node_id}")
-        return Transfer(cid.dtid, cid.source_node_id, cid.priority, tid, payload)
+        if crc16_ccitt(payload, seed) != crc:
+            raise FrameError(f"transfer CRC mismatch, DTID {dtid} from {source}")
+        return Transfer(dtid, source, (can_id >> 24) & 0x1F, tid, payload)
 
 
 # --------------------------------------------------------------------------- bit packing
@@ -343,10 +349,15 @@ def encode_raw_command_payload(cmd: Sequence[int]) -> bytes:
     """
     if len(cmd) > RAW_COMMAND_MAX_LEN:
         raise ValueError(f"RawCommand carries at most {RAW_COMMAND_MAX_LEN} values, got {len(cmd)}")
-    w = BitWriter()
+    # what BitWriter.uint(v, 14) writes per value (a low byte, then the high 6 bits), on one int
+    acc = 0
     for c in cmd:
-        w.uint(saturate(int(c), -8192, 8191), 14)
-    return w.to_bytes()
+        c = int(c)
+        v = (-8192 if c < -8192 else 8191 if c > 8191 else c) & 0x3FFF
+        acc = (acc << 14) | ((v & 0xFF) << 6) | (v >> 8)
+    n = 14 * len(cmd)
+    pad = -n % 8
+    return (acc << pad).to_bytes((n + pad) // 8, "big") if n else b""
 
 
 def decode_raw_command_payload(payload: bytes) -> tuple[int, ...]:
@@ -399,8 +410,35 @@ class EscStatusMessage:
     esc_index: int
 
 
+_ESC_STATUS_HEAD = struct.Struct("<Ieee")  # error_count uint32, voltage, current, temperature float16
+
+
 def decode_esc_status_payload(payload: bytes) -> EscStatusMessage:
-    """Parse ``esc.Status``; raises :class:`FrameError` when shorter than 110 bits."""
+    """Parse ``esc.Status``; raises :class:`FrameError` when shorter than 110 bits.
+
+    The fields up to bit 80 are whole little-endian bytes (DSDL writes each value as LE byte
+    chunks): one ``struct`` unpack; rpm (int18: a byte, a byte, 2 bits), power_rating_pct (7)
+    and esc_index (5) from the next 32 bits. The same values as the bit reader
+    (:func:`_decode_esc_status_bits`, the reference; a test compares them), at 160 transfers a
+    second from eight ESCs."""
+    if len(payload) < 14:
+        return _decode_esc_status_bits(payload)  # raises, naming what is missing
+    error_count, voltage, current, temperature = _ESC_STATUS_HEAD.unpack_from(payload)
+    v = int.from_bytes(payload[10:14], "big")
+    rpm = (v >> 24) | ((v >> 16) & 0xFF) << 8 | ((v >> 14) & 0x3) << 16
+    return EscStatusMessage(
+        error_count=error_count,
+        voltage=voltage,
+        current=current,
+        temperature=temperature,
+        rpm=rpm - (1 << 18) if rpm & (1 << 17) else rpm,
+        power_rating_pct=(v >> 7) & 0x7F,
+        esc_index=(v >> 2) & 0x1F,
+    )
+
+
+def _decode_esc_status_bits(payload: bytes) -> EscStatusMessage:
+    """``esc.Status`` through the generic DSDL bit reader (the reference of the fast decode)."""
     r = _BitReader(payload)
     return EscStatusMessage(
         error_count=r.uint(32),
