@@ -315,14 +315,15 @@ class StateEstimator:
         x = np.array(self.x)
         P = self.P.copy()
         nis = 0.0
+        # y and S as Python floats (.item: no numpy scalar per operation; the same IEEE results)
         for h, zi, si in zip(idx, m.z, m.sigma, strict=True):
             if len(h) == 1:  # H = a unit row
                 i = h[0]
-                y = zi - x[i]
+                y = zi - x.item(i)
                 if i == 3:  # an angle: the innovation wraps
                     y = wrap_angle(y)
                 PHt = P[:, i].copy()
-                S = PHt[i] + si * si
+                S = PHt.item(i) + si * si
             else:  # H = a sum of unit rows (the DVL position report: x + p_x)
                 y = zi - sum(x[i] for i in h)
                 PHt = P[:, list(h)].sum(axis=1)
@@ -331,8 +332,11 @@ class StateEstimator:
             K = PHt / S
             x += K * y
             P -= K[:, None] * PHt  # the outer product K PHtᵀ (np.outer's result, without its overhead)
-        x[3] = wrap_angle(x[3])
-        return tuple(x.tolist()), 0.5 * (P + P.T), nis
+        xs = x.tolist()
+        xs[3] = wrap_angle(xs[3])
+        Ps = P + P.T
+        Ps *= 0.5  # 0.5 (P + Pᵀ), one temporary fewer
+        return tuple(xs), Ps, nis
 
     def _widen(self, idx, m: _Meas) -> None:
         """Widen the variance on idx to the innovation (a believed jump)."""
