@@ -100,6 +100,7 @@ class _Track:
     failures: int = 0
     band: deque = None  # (t, lo, hi, command, expected) rpm per update: the history a status may reflect
     rpms: deque = None  # (t, rpm) of the distinct statuses of the frozen check's window
+    health: ThrusterHealth | None = None  # the last one handed out (reused while unchanged)
 
 
 class HealthMonitor:
@@ -142,7 +143,10 @@ class HealthMonitor:
             self._remember(now, tr, max(timeout, FROZEN_SPAN_S) + latency)
             reason = self._judge(now, st, tr, timeout, latency)
             self._debounce(now, tr, reason)
-            out.append(ThrusterHealth(tr.ok, tr.reason, tr.since))
+            h = tr.health
+            if h is None or h.ok is not tr.ok or h.reason != tr.reason or h.since != tr.since:
+                h = tr.health = ThrusterHealth(tr.ok, tr.reason, tr.since)  # a new one only on a change
+            out.append(h)
         return tuple(out)
 
     @staticmethod
@@ -150,8 +154,8 @@ class HealthMonitor:
         """Record this update's band; drop what no status young enough to be judged can reflect
         (the entry in force at ``now − keep`` stays: it is the command at the window's start)."""
         q = tr.band
-        lo, hi = sorted((tr.rpm_command, tr.rpm_expected))
-        q.append((now, lo, hi, tr.rpm_command, tr.rpm_expected))
+        c, e = tr.rpm_command, tr.rpm_expected
+        q.append((now, c, e, c, e) if c <= e else (now, e, c, c, e))  # (t, lo, hi, command, expected)
         while len(q) > 1 and q[1][0] <= now - keep:
             q.popleft()
 
@@ -161,7 +165,10 @@ class HealthMonitor:
         and every later one."""
         lo, hi = math.inf, -math.inf
         for t, a, b, _, _ in reversed(tr.band):
-            lo, hi = min(lo, a), max(hi, b)
+            if a < lo:  # min/max without the calls (this runs for 8 thrusters every cycle)
+                lo = a
+            if b > hi:
+                hi = b
             if t <= start:
                 break
         return lo, hi
@@ -180,9 +187,17 @@ class HealthMonitor:
         start = max(now - w, q[0][0])  # no command older than the oldest status judged
         c_lo = e_lo = math.inf
         c_hi = e_hi = -math.inf
+        t_judged = now - latency
         for t, _, _, c, e in reversed(tr.band):
-            if t <= now - latency:
-                c_lo, c_hi, e_lo, e_hi = min(c_lo, c), max(c_hi, c), min(e_lo, e), max(e_hi, e)
+            if t <= t_judged:  # min/max without the calls
+                if c < c_lo:
+                    c_lo = c
+                if c > c_hi:
+                    c_hi = c
+                if e < e_lo:
+                    e_lo = e
+                if e > e_hi:
+                    e_hi = e
             if t <= start:
                 break
         # the command must move (a quick rotor settles while the slow expected speed still drifts)
