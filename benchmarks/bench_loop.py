@@ -8,7 +8,9 @@ DroneCAN frames on a python-can bus → CSV log record.
    estimator's share of it (EKF + predictor) and the machine's load average. ``--feed cycle``:
    one fresh sample per sensor per cycle; ``--feed rates``: the SITL's rates and latencies (the
    DVL's 75 ms makes the estimator roll back and replay in about a fifth of the cycles here; the
-   replay count is printed: in the SITL it was 262 in 300 armed cycles).
+   replay count is printed: in the SITL it was 262 in 300 armed cycles) and the eight ESCs
+   stream their esc.Status at the SITL's 10 Hz each, so every cycle's poll decodes about eight
+   transfers (``cycle`` steps the ESC emulator every fifth cycle: one transfer per ESC then).
    Back to back the caches stay warm: in the SITL a cycle runs cold every 100 ms between the
    drivers, the link and other processes, and each part of it costs about twice as much CPU;
 2. live: the real asyncio Schedule at 10 Hz for ``--live-seconds`` with the sensor fakes fed
@@ -50,6 +52,7 @@ from drivers.thrusters.dronecan import DroneCanThrusters  # noqa: E402
 from sitl.esc_emulator import EscEmulator  # noqa: E402
 
 P_ATM = 101_325.0  # Pa at the surface
+ESC_STATUS_HZ = 10.0  # esc.Status per ESC, Hz: the SITL's (sitl.scenario.EscEmulation)
 
 
 class PushedSensor(SensorDriver):
@@ -116,7 +119,7 @@ def setup(clock, tmp):
     th = DroneCanThrusters("bench", {"interface": "virtual", "channel": "bench", "status_timeout_s": 60.0}, clock)
     th.open()
     esc_bus = can.Bus(interface="virtual", channel="bench")
-    esc = EscEmulator(esc_bus)
+    esc = EscEmulator(esc_bus, status_rate_hz=ESC_STATUS_HZ)
     log = CycleLog(tmp, flush_interval=1.0)
     log.start()
     ap = Autopilot(v, clock, world.sensors(), th, log)
@@ -157,7 +160,7 @@ def compute(n: int, feed: str = "cycle") -> None:
                 world.emit_at_rates(clock.t - 0.1, clock.t)
             else:
                 world.emit()  # one sample per sensor per cycle (the listeners run too)
-            if k % 5 == 0:
+            if feed == "rates" or k % 5 == 0:  # rates: the ESCs stream every cycle, as in the SITL
                 esc.step(clock.t)
             est_cpu[0] = 0.0
             t0, c0 = time.perf_counter(), time.thread_time()
