@@ -156,6 +156,8 @@ class FastSlcanBus(slcanBus):
         self._flush_tx()
         out: list[tuple[int, bytes] | None] = []
         while len(out) < limit:
+            if self._take_lines(out, limit):  # the buffer's whole lines at once (no BEL among them)
+                continue
             line = self._take_raw()
             if line is None:
                 if self._read_some():
@@ -172,6 +174,34 @@ class FastSlcanBus(slcanBus):
             except (ValueError, IndexError, UnicodeDecodeError):
                 out.append(None)
         return out
+
+    def _take_lines(self, out: list[tuple[int, bytes] | None], limit: int) -> bool:
+        """:meth:`recv_frames`'s bulk path: every complete line of the buffer split at once,
+        acknowledgements and non-``T`` lines skipped, frames parsed as the per-line path does;
+        what is beyond ``limit`` frames goes back to the buffer. False (nothing taken) when the
+        buffer holds no complete line or a BEL (the per-line path counts those)."""
+        buf = self._buffer
+        end = buf.rfind(b"\r")
+        if end < 0 or buf.find(b"\a", 0, end) >= 0:
+            return False
+        lines = bytes(buf[: end + 1]).split(b"\r")
+        del buf[: end + 1]
+        lines.pop()  # the empty tail after the last CR
+        for k, line in enumerate(lines):
+            if len(out) >= limit:  # the rest stays buffered, in order, for the next call
+                buf[:0] = b"\r".join(lines[k:]) + b"\r"
+                break
+            if line[:1] != b"T":  # the acknowledgements (b"", b"z", b"Z") and any other reply
+                continue
+            try:
+                dlc = line[9] - 0x30
+                data = bytes.fromhex(line[10 : 10 + 2 * dlc].decode("ascii"))
+                if not 0 <= dlc <= 8 or len(data) != dlc or len(line) != 10 + 2 * dlc:
+                    raise ValueError(line)
+                out.append((int(line[1:9], 16), data))
+            except (ValueError, IndexError, UnicodeDecodeError):
+                out.append(None)
+        return True
 
     def pending(self) -> bool:
         """True when a complete line is buffered (the port itself was drained by the last read)."""
