@@ -31,6 +31,7 @@ is reported in ``F_lost``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,6 +166,8 @@ class Allocator:
         for gi, (_, thr) in enumerate(self.groups):
             self._member[gi, thr] = True
         self._variants: dict[tuple[int, ...], Allocator] = {}
+        self._group_thr = [thr.tolist() for _, thr in self.groups]  # for the one-force path
+        self._member_f = self._member.T.astype(float)
 
     # ---------------------------------------------------------------- variants
     def limited(self, u_fwd, u_rev) -> Allocator:
@@ -201,6 +204,8 @@ class Allocator:
         saturated: it must never reach the thrusters.
         """
         F = np.asarray(F, dtype=float)
+        if F.ndim == 1:
+            return self._allocate_one(F)
         finite = np.all(np.isfinite(F), axis=0)
         F_safe = np.where(finite, F, 0.0)
         u = self.B_pinv @ F_safe
@@ -217,4 +222,23 @@ class Allocator:
         np.clip(u, -rev, fwd, out=u)  # guards rounding only
         delivered = self.B @ u
         saturated = np.any(scale < 1.0, axis=0) | ~finite
+        return AllocationResult(u=u, F=delivered, F_lost=F_safe - delivered, scale=scale, saturated=saturated)
+
+    def _allocate_one(self, F: np.ndarray) -> AllocationResult:
+        """:meth:`allocate` for one force (the daemon's cycle): the ratios and group scales on
+        floats (numpy's per-call overhead on 8-vectors was most of the cost), the three matrix
+        products as in the batch path; the same operations, the same bits (a test compares)."""
+        finite = all(map(math.isfinite, F.tolist()))
+        F_safe = F.copy() if finite else np.zeros(4)
+        u = self.B_pinv @ F_safe
+        ratio = [
+            f / x if x > 0 else r / -x if x < 0 else math.inf
+            for x, f, r in zip(u.tolist(), self.u_max.tolist(), self.u_rev.tolist(), strict=True)
+        ]
+        scale = np.array([min(1.0, min((ratio[i] for i in thr), default=math.inf)) for thr in self._group_thr])
+        if len(self.groups):
+            u = u * (self._member_f @ scale)
+        np.clip(u, -self.u_rev, self.u_max, out=u)  # guards rounding only
+        delivered = self.B @ u
+        saturated = np.bool_(bool((scale < 1.0).any()) or not finite)
         return AllocationResult(u=u, F=delivered, F_lost=F_safe - delivered, scale=scale, saturated=saturated)
