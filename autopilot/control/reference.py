@@ -102,19 +102,26 @@ class SetpointFilter:
 
     def step(self, st: FilterState, target, dt: float):
         """Advance by ``dt``; return (new state, η̈_r over the step)."""
-        w = self._w
-        y0 = st.eta_r - _v(target)
-        y0[3] = wrap_angle(y0[3])
-        v0 = st.eta_r_dot
-        B = v0 + w * y0
-        ex = np.exp(-w * dt)
-        y = (y0 + B * dt) * ex
-        v = (v0 - w * B * dt) * ex
-        vmax = _v(self.max_rate)
-        limited = np.abs(v) > vmax
-        v = np.clip(v, -vmax, vmax)
-        y = np.where(limited, y0 + 0.5 * (v0 + v) * dt, y)  # move at the limited speed
-        a = (v - v0) / dt if dt > 0 else np.zeros(4)
-        eta_r = _v(target) + y
+        # on floats per axis (numpy's per-call overhead on 4-vectors was most of the cost); the
+        # exponential stays numpy's, the rest are the same IEEE operations in the same order
+        W = self._w.tolist()
+        ex = np.exp(-self._w * dt).tolist()
+        tg = _v(target).tolist()
+        P, V0 = st.eta_r.tolist(), st.eta_r_dot.tolist()
+        vmax = _v(self.max_rate).tolist()
+        eta_r, v, a = [], [], []
+        for i in range(4):
+            y0 = P[i] - tg[i]
+            if i == 3:
+                y0 = wrap_angle(y0)
+            B = V0[i] + W[i] * y0
+            y = (y0 + B * dt) * ex[i]
+            vi = (V0[i] - W[i] * B * dt) * ex[i]
+            if abs(vi) > vmax[i]:
+                vi = min(max(vi, -vmax[i]), vmax[i])
+                y = y0 + 0.5 * (V0[i] + vi) * dt  # move at the limited speed
+            v.append(vi)
+            a.append((vi - V0[i]) / dt if dt > 0 else 0.0)
+            eta_r.append(tg[i] + y)
         eta_r[3] = wrap_angle(eta_r[3])
-        return FilterState(eta_r, v), a
+        return FilterState(np.array(eta_r), np.array(v)), np.array(a)
