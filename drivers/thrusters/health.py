@@ -155,7 +155,7 @@ class HealthMonitor:
         (the entry in force at ``now − keep`` stays: it is the command at the window's start)."""
         q = tr.band
         c, e = tr.rpm_command, tr.rpm_expected
-        q.append((now, c, e, c, e) if c <= e else (now, e, c, c, e))  # (t, lo, hi, command, expected)
+        q.append((now, e, c, c, e) if e < c else (now, c, e, c, e))  # (t, lo, hi, command, expected): sorted
         while len(q) > 1 and q[1][0] <= now - keep:
             q.popleft()
 
