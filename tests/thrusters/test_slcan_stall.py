@@ -86,7 +86,15 @@ def test_adapter_keeps_its_loop_and_whole_lines_when_the_host_stops_reading(pty)
     frames = frame_lines(drain(pty.slave_fd))
     assert 0 < len(frames) < sent // 2
     dev.flush_tx()  # the host reads again: the queue (the newest) follows, still whole lines
-    frames += frame_lines(drain(pty.slave_fd))
+    # the pty's kernel worker moves the bytes to the slave side a little later (on a loaded
+    # machine two frames were still in flight at the first drain): read until all are there
+    tail = drain(pty.slave_fd)
+    deadline = time.monotonic() + 10.0  # bounds a broken run only
+    while len(frames) + len(frame_lines(tail)) + dev.tx_dropped < sent and time.monotonic() < deadline:
+        time.sleep(0.01)
+        dev.flush_tx()
+        tail += drain(pty.slave_fd)
+    frames += frame_lines(tail)
     assert len(frames) + dev.tx_dropped == sent
     # whole transfers only: the reassembler sees no cut transfer
     rx = codec.TransferReassembler({codec.ESC_STATUS_DTID: codec.ESC_STATUS_SIGNATURE})
