@@ -240,5 +240,5 @@ class Allocator:
             u = u * (self._member_f @ scale)
         np.clip(u, -self.u_rev, self.u_max, out=u)  # guards rounding only
         delivered = self.B @ u
-        saturated = np.bool_(bool((scale < 1.0).any()) or not finite)
+        saturated = np.any(scale < 1.0, axis=0) | np.logical_not(finite)  # a numpy bool, as the batch path's
         return AllocationResult(u=u, F=delivered, F_lost=F_safe - delivered, scale=scale, saturated=saturated)
