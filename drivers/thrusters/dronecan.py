@@ -340,16 +340,21 @@ class DroneCanThrusters(Thrusters):
             return False
         batch = getattr(bus, "send_batch", None)
         if batch is not None:
-            msgs = [can.Message(arbitration_id=f.can_id, is_extended_id=True, data=f.data) for f in frames]
+            fast = getattr(bus, "send_frames", None)  # drivers.thrusters.slcan_fast: no can.Message per frame
             try:
-                dropped = batch(msgs)
+                if fast is not None:
+                    dropped = fast(frames)
+                else:
+                    dropped = batch(
+                        [can.Message(arbitration_id=f.can_id, is_extended_id=True, data=f.data) for f in frames]
+                    )
             except (can.CanError, OSError) as exc:
                 self._stats.send_errors += 1
                 if self._bus_ok:
                     log.warning("%s: CAN send failed: %s", self.name, exc)
                 self._bus_ok = False
                 return False
-            self._stats.frames_sent += len(msgs)
+            self._stats.frames_sent += len(frames)
             self._stats.frames_dropped += dropped
             # frames dropped to make room: the adapter is not keeping up, like a send timeout
             # (debounced by the daemon's thruster_fault_time, not a fault at once)

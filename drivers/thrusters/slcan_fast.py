@@ -234,7 +234,20 @@ class FastSlcanBus(slcanBus):
         msgs = list(msgs)
         if any(m.is_fd for m in msgs):
             raise ValueError("send_batch takes classic CAN frames only")
-        lines = [slcan_line(m) for m in msgs]
+        return self._queue_lines([slcan_line(m) for m in msgs])
+
+    def send_frames(self, frames: Iterable[tuple[int, bytes]]) -> int:
+        """:meth:`send_batch` for extended-id data frames given as ``(can_id, data)``, without a
+        :class:`can.Message` each (the DroneCAN command's fast path); the same lines on the wire."""
+        lines = []
+        for can_id, data in frames:
+            if len(data) > 8:
+                raise ValueError("send_frames takes classic CAN frames only")
+            lines.append(b"T%08X%d%s\r" % (can_id, len(data), data.hex().upper().encode("ascii")))
+        return self._queue_lines(lines)
+
+    def _queue_lines(self, lines: list[bytes]) -> int:
+        """Queue ``lines`` as one buffer and write what the port takes now; frames dropped."""
         if not lines:
             return 0
         data = b"".join(lines)

@@ -1,5 +1,6 @@
-"""auv_slcan's bulk receive (every whole line of the buffer split at once) gives the frames, the
-order, the refused-line count and the leftover of the per-line path it shortcuts."""
+"""auv_slcan's fast paths: the bulk receive (every whole line of the buffer split at once) gives
+the frames, the order, the refused-line count and the leftover of the per-line path it
+shortcuts; send_frames writes the lines send_batch writes."""
 
 from __future__ import annotations
 
@@ -77,6 +78,45 @@ def test_bulk_receive_equals_the_per_line_path(seed):
             assert all(len(part) <= limit for g in got for part in g)
             assert buses[0].tx_refused == buses[1].tx_refused
             assert bytes(buses[0]._buffer) == bytes(buses[1]._buffer)  # the same partial line left
+    finally:
+        for b in buses:
+            b.shutdown()
+        for p in ptys:
+            p.close()
+
+
+def _read_all(fd: int, n: int) -> bytes:
+    out = b""
+    deadline = time.monotonic() + 10.0  # bounds a broken run only
+    while len(out) < n and time.monotonic() < deadline:
+        try:
+            out += os.read(fd, 65536)
+        except BlockingIOError:
+            time.sleep(0.005)
+    return out
+
+
+def test_send_frames_writes_the_lines_send_batch_writes():
+    """The DroneCAN command's fast path (no can.Message per frame): byte-identical lines."""
+    rng = random.Random(11)
+    frames = [(rng.getrandbits(29), rng.randbytes(rng.randint(0, 8))) for _ in range(200)]
+    frames += [(0, b""), (0x1FFFFFFF, b"\x00" * 8), (0x1004060A, bytes(range(8)))]
+    ptys = [open_pty(), open_pty()]
+    buses = [_bus(p.slave_path) for p in ptys]
+    try:
+        for p in ptys:
+            _drain_master(p.master_fd)
+        want = b"".join(slcan_line(can.Message(arbitration_id=i, is_extended_id=True, data=d)) for i, d in frames)
+        for k in range(0, len(frames), 20):
+            part = frames[k : k + 20]
+            assert buses[0].send_frames(part) == 0
+            assert (
+                buses[1].send_batch([can.Message(arbitration_id=i, is_extended_id=True, data=d) for i, d in part]) == 0
+            )
+        got = [_read_all(p.master_fd, len(want)) for p in ptys]
+        assert got[0] == got[1] == want
+        with pytest.raises(ValueError, match="classic"):
+            buses[0].send_frames([(1, b"\x00" * 9)])
     finally:
         for b in buses:
             b.shutdown()
