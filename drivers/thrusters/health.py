@@ -116,6 +116,7 @@ class _Track:
     count: int = 0  # statuses counted (seq steps; 1 per new status without seq)
     period: float | None = None  # its report period, s (mean of recent statuses)
     snap: tuple | None = None  # every ESC's count when this one's last status was counted
+    health: ThrusterHealth | None = None  # the last one handed out (reused while unchanged)
 
 
 class HealthMonitor:
@@ -166,7 +167,10 @@ class HealthMonitor:
             st = status[i]
             reason = self._judge(now, i, st, tr, timeout, latency, counts)
             self._debounce(now, tr, reason)
-            out.append(ThrusterHealth(tr.ok, tr.reason, tr.since))
+            h = tr.health
+            if h is None or h.ok is not tr.ok or h.reason != tr.reason or h.since != tr.since:
+                h = tr.health = ThrusterHealth(tr.ok, tr.reason, tr.since)  # a new one only on a change
+            out.append(h)
         return tuple(out)
 
     @staticmethod
@@ -195,8 +199,8 @@ class HealthMonitor:
         """Record this update's band; drop what no status young enough to be judged can reflect
         (the entry in force at ``now − keep`` stays: it is the command at the window's start)."""
         q = tr.band
-        lo, hi = sorted((tr.rpm_command, tr.rpm_expected))
-        q.append((now, lo, hi, tr.rpm_command, tr.rpm_expected))
+        c, e = tr.rpm_command, tr.rpm_expected
+        q.append((now, e, c, c, e) if e < c else (now, c, e, c, e))  # (t, lo, hi, command, expected): sorted
         while len(q) > 1 and q[1][0] <= now - keep:
             q.popleft()
 
@@ -206,7 +210,10 @@ class HealthMonitor:
         and every later one."""
         lo, hi = math.inf, -math.inf
         for t, a, b, _, _ in reversed(tr.band):
-            lo, hi = min(lo, a), max(hi, b)
+            if a < lo:  # min/max without the calls (this runs for 8 thrusters every cycle)
+                lo = a
+            if b > hi:
+                hi = b
             if t <= start:
                 break
         return lo, hi
@@ -226,9 +233,17 @@ class HealthMonitor:
         start = max(st.t - w, q[0][0])  # no command older than the oldest status judged
         c_lo = e_lo = math.inf
         c_hi = e_hi = -math.inf
+        t_judged = st.t - latency
         for t, _, _, c, e in reversed(tr.band):
-            if t <= st.t - latency:  # what the newest status reflects, whatever its latency up to L
-                c_lo, c_hi, e_lo, e_hi = min(c_lo, c), max(c_hi, c), min(e_lo, e), max(e_hi, e)
+            if t <= t_judged:  # what the newest status reflects, whatever its latency up to L (min/max by hand)
+                if c < c_lo:
+                    c_lo = c
+                if c > c_hi:
+                    c_hi = c
+                if e < e_lo:
+                    e_lo = e
+                if e > e_hi:
+                    e_hi = e
             if t <= start:
                 break
         # the command must move (a quick rotor settles while the slow expected speed still drifts)
