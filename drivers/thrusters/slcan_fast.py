@@ -156,6 +156,8 @@ class FastSlcanBus(slcanBus):
         self._flush_tx()
         out: list[tuple[int, bytes] | None] = []
         while len(out) < limit:
+            if self._take_lines(out, limit):  # the buffer's whole lines at once (no BEL among them)
+                continue
             line = self._take_raw()
             if line is None:
                 if self._read_some():
@@ -172,6 +174,34 @@ class FastSlcanBus(slcanBus):
             except (ValueError, IndexError, UnicodeDecodeError):
                 out.append(None)
         return out
+
+    def _take_lines(self, out: list[tuple[int, bytes] | None], limit: int) -> bool:
+        """:meth:`recv_frames`'s bulk path: every complete line of the buffer split at once,
+        acknowledgements and non-``T`` lines skipped, frames parsed as the per-line path does;
+        what is beyond ``limit`` frames goes back to the buffer. False (nothing taken) when the
+        buffer holds no complete line or a BEL (the per-line path counts those)."""
+        buf = self._buffer
+        end = buf.rfind(b"\r")
+        if end < 0 or buf.find(b"\a", 0, end) >= 0:
+            return False
+        lines = bytes(buf[: end + 1]).split(b"\r")
+        del buf[: end + 1]
+        lines.pop()  # the empty tail after the last CR
+        for k, line in enumerate(lines):
+            if len(out) >= limit:  # the rest stays buffered, in order, for the next call
+                buf[:0] = b"\r".join(lines[k:]) + b"\r"
+                break
+            if line[:1] != b"T":  # the acknowledgements (b"", b"z", b"Z") and any other reply
+                continue
+            try:
+                dlc = line[9] - 0x30
+                data = bytes.fromhex(line[10 : 10 + 2 * dlc].decode("ascii"))
+                if not 0 <= dlc <= 8 or len(data) != dlc or len(line) != 10 + 2 * dlc:
+                    raise ValueError(line)
+                out.append((int(line[1:9], 16), data))
+            except (ValueError, IndexError, UnicodeDecodeError):
+                out.append(None)
+        return True
 
     def pending(self) -> bool:
         """True when a complete line is buffered (the port itself was drained by the last read)."""
@@ -204,7 +234,20 @@ class FastSlcanBus(slcanBus):
         msgs = list(msgs)
         if any(m.is_fd for m in msgs):
             raise ValueError("send_batch takes classic CAN frames only")
-        lines = [slcan_line(m) for m in msgs]
+        return self._queue_lines([slcan_line(m) for m in msgs])
+
+    def send_frames(self, frames: Iterable[tuple[int, bytes]]) -> int:
+        """:meth:`send_batch` for extended-id data frames given as ``(can_id, data)``, without a
+        :class:`can.Message` each (the DroneCAN command's fast path); the same lines on the wire."""
+        lines = []
+        for can_id, data in frames:
+            if len(data) > 8:
+                raise ValueError("send_frames takes classic CAN frames only")
+            lines.append(b"T%08X%d%s\r" % (can_id, len(data), data.hex().upper().encode("ascii")))
+        return self._queue_lines(lines)
+
+    def _queue_lines(self, lines: list[bytes]) -> int:
+        """Queue ``lines`` as one buffer and write what the port takes now; frames dropped."""
         if not lines:
             return 0
         data = b"".join(lines)
