@@ -54,8 +54,8 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   fits again a period later).
 
 A thruster fails when it has been bad for ``fault_time_s`` (silence counts at once: its timeout
-or its missing periods are its debounce; so does the rpm lag check after ``FOLLOW_STATUSES``
-consecutive statuses off at every delay the siblings accept) and rejoins when it has been good for
+or its missing periods are its debounce; so does the rpm lag check once ``FOLLOW_STATUSES``
+consecutive statuses are off at every delay the siblings accept) and rejoins when it has been good for
 ``rejoin_time_s``. While it is out, "good" is stricter for the rpm (``RECOVER_TOLERANCE`` of
 ``rpm_tolerance``: a rotor stuck at a low speed does not pass for an idle one), and each new
 failure doubles its rejoin time (no flapping).
@@ -146,7 +146,7 @@ class _Track:
     period: float | None = None  # its report period, s (mean of recent statuses)
     snap: tuple | None = None  # every ESC's count when this one's last status was counted
     follow: str = ""  # the rpm lag verdict of the newest status
-    follow_bad: int = 0  # consecutive statuses it was off
+    offs: deque = None  # its newest statuses' residual at the siblings' delays / the threshold
     health: ThrusterHealth | None = None  # the last one handed out (reused while unchanged)
 
 
@@ -156,7 +156,10 @@ class HealthMonitor:
     def __init__(self, n: int, limits: HealthLimits) -> None:
         self.n = n
         self.limits = limits
-        self._tracks = [_Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096)) for _ in range(n)]
+        self._tracks = [
+            _Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096), offs=deque(maxlen=FOLLOW_STATUSES))
+            for _ in range(n)
+        ]
         self._delta = math.nan  # the rpm lag check's cell, s (L/LAG_STEPS)
         self._lag_reset()
 
@@ -340,12 +343,17 @@ class HealthMonitor:
                     accepted |= sib <= (best[:, None] + tol)
                     noise = np.fmax(noise, best / n)
             mine = np.where(accepted & ~np.isnan(self._resid[rows]), self._resid[rows], np.inf).min(axis=1)
-            bad = (
-                np.isfinite(mine)
-                & (n >= FOLLOW_SIBLINGS)
-                & (mine > np.fmax(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise))
+            ratio = np.where(
+                np.isfinite(mine) & (n >= FOLLOW_SIBLINGS),
+                mine / np.fmax(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise),
+                0.0,
             )
-            for j in np.flatnonzero(bad):
+            for j, i in enumerate(rows):
+                q = tracks[i].offs
+                q.append(float(ratio[j]))
+                last = list(q)
+                if len(last) < FOLLOW_STATUSES or min(last) <= 1.0:
+                    continue
                 ks = np.flatnonzero(accepted[j])
                 verdicts[j] = (
                     f"rpm lag: {sts[j].rpm} does not follow the command at the siblings' delay "
@@ -353,8 +361,10 @@ class HealthMonitor:
                 )
         else:
             self._lag = 0.0
+            for i in rows:
+                tracks[i].offs.append(0.0)
         for i, v in zip(rows, verdicts, strict=True):
-            tracks[i].follow, tracks[i].follow_bad = v, tracks[i].follow_bad + 1 if v else 0
+            tracks[i].follow = v
 
     def _shortest_lag(self, total, n: int, delta: float) -> float:
         """The shortest delay the rotors follow at by their summed average residual ``total`` over
@@ -426,10 +436,10 @@ class HealthMonitor:
             return ""
         # frozen first: its window must see every status (it was fed only after a passing band check)
         frozen = self._frozen(now, st, tr, latency)
+        if tr.follow:  # judged on its statuses already: it fails at once, the others after fault_time
+            return tr.follow
         if frozen:
             return frozen
-        if tr.follow:
-            return tr.follow
         lo, hi = self._band(tr, st.t - latency)
         off = max(lo - st.rpm, st.rpm - hi, 0.0)
         tol = lim.rpm_tolerance * (1.0 if tr.ok else RECOVER_TOLERANCE)
@@ -443,7 +453,7 @@ class HealthMonitor:
             tr.good_since = None
             if tr.bad_since is None:
                 tr.bad_since = now
-            at_once = reason == "silent" or (reason.startswith("rpm lag") and tr.follow_bad >= FOLLOW_STATUSES)
+            at_once = reason == "silent" or reason.startswith("rpm lag")  # their statuses are their debounce
             if tr.ok and (at_once or now - tr.bad_since >= lim.fault_time_s):
                 tr.ok, tr.reason, tr.since = False, reason, now
                 tr.failures += 1
