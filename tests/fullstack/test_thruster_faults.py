@@ -55,9 +55,11 @@ def test_thruster_fault_is_reallocated_and_station_kept(tmp_path, scenario):
     assert f["dofs_lost"] == []
     # a dead ESC among reporting siblings is silent after 2.5 of its periods once a quorum of the others
     # delivered 3 statuses since its last (health: no real-time floor; measured 0.27-0.41 s at 10x and 5x),
-    # bounded here with room for a loaded machine's polls. A stuck thruster shows once its rpm stays flat
-    # while the command moves (health: the latency window, ESC_FLOOR_REAL = 0.1 s real on a sped-up clock,
-    # + 0.5 s + fault_time; measured 1.6-2.0 s at speedup 10), or leaves the commanded band
+    # bounded here with room for a loaded machine's polls. A stuck thruster fails two statuses after its
+    # command leaves its speed at the delay its siblings follow at (health's rpm lag check, no floor;
+    # measured 0.61-1.1 s at 10x, as soon as the command left the stuck speed); under a command chattering
+    # around the stuck speed only once its rpm stays flat while the command moves (the latency window,
+    # ESC_FLOOR_REAL = 0.1 s real on a sped-up clock, + 0.5 s + fault_time; measured 1.9 s at 10x once)
     if f["fault"] == "thruster_stuck":
         bound = max(0.3, 0.1 * SPEEDUP) + 2.5
     else:
