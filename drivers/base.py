@@ -33,6 +33,8 @@ from drivers.errors import DriverConfigError, DriverError, DriverTimeoutError, T
 from drivers.samples import GyroSample, PositionSample, PressureSample, VelocitySample
 
 if typing.TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
     from drivers.transport import Transport
 
 __all__ = [
@@ -246,7 +248,7 @@ class DriverOptions:
             raise DriverConfigError(f"max_buffer must be >= 64 bytes, got {self.max_buffer!r}")
 
 
-OptionsT = TypeVar("OptionsT", bound=DriverOptions)
+OptionsT = TypeVar("OptionsT", bound="DataclassInstance")  # an options dataclass (DriverOptions, ThrusterOptions, …)
 
 
 def _check_type(key: str, value: Any, hint: Any) -> Any:
@@ -351,6 +353,12 @@ class DriverStats(ParserStats):
     samples: int = 0
     timeouts: int = 0
     last_error: str = ""
+
+
+def _time_out(fut: asyncio.Future[Any]) -> None:
+    """Fail ``fut`` with TimeoutError unless a response resolved it first."""
+    if not fut.done():
+        fut.set_exception(TimeoutError())
 
 
 class SensorDriver(ABC):
@@ -541,7 +549,7 @@ class SensorDriver(ABC):
         fut: asyncio.Future[Any] = loop.create_future()
         entry = (accept, fut)
         self._waiters.append(entry)
-        timer = loop.call_later(timeout, lambda: fut.done() or fut.set_exception(TimeoutError()))  # no wait_for task
+        timer = loop.call_later(timeout, _time_out, fut)  # no wait_for task
         try:
             await self._write(data)
             return await fut

@@ -284,6 +284,12 @@ class TcpTransport(Transport):
         await asyncio.sleep(0)  # let the loop run connection_lost
 
 
+def _wake(fut: asyncio.Future[None]) -> None:
+    """Resolve ``fut`` unless it is already done (the writable and the timeout callbacks race)."""
+    if not fut.done():
+        fut.set_result(None)
+
+
 def _raw_fd(port: Any) -> int | None:
     """The descriptor to ``os.read``/``os.write`` directly: a POSIX serial port (a tty or pty)
     or pyserial's ``socket://`` (a plain TCP socket). Other handlers with a descriptor (``spy://``
@@ -473,8 +479,8 @@ class SerialTransport(Transport):
             if left <= 0:
                 raise TransportError(f"serial write timed out after {self.write_timeout} s ({len(view)} bytes left)")
             room: asyncio.Future[None] = loop.create_future()
-            loop.add_writer(self._raw, lambda f=room: f.done() or f.set_result(None))
-            timer = loop.call_later(left, lambda f=room: f.done() or f.set_result(None))
+            loop.add_writer(self._raw, _wake, room)
+            timer = loop.call_later(left, _wake, room)
             try:
                 await room
             finally:

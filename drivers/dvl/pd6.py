@@ -71,7 +71,7 @@ BAD = -32768
 
 Vendor = Literal["teledyne", "waterlinked"]
 VENDORS: tuple[str, ...] = ("teledyne", "waterlinked")
-_VERTICAL = {"teledyne": "up", "waterlinked": "down"}  # the vendor's sign of N / Z
+_VERTICAL: dict[str, Literal["up", "down"]] = {"teledyne": "up", "waterlinked": "down"}  # the vendor's sign of N / Z
 
 
 def _floats(fields: list[str]) -> bool:

@@ -188,6 +188,7 @@ class DroneCanThrusters(Thrusters):
     """
 
     Options = DroneCanOptions
+    options: DroneCanOptions  # what Thrusters.__init__ parses with Options
 
     def __init__(self, name: str, options: Mapping[str, Any] | None = None, clock: Callable[[], float] | None = None):
         super().__init__(name, options, clock)

@@ -235,9 +235,10 @@ class TransferReassembler:
             session = _Session(tid)
             self._sessions[key] = session
         else:
-            session = self._sessions.get(key)
-            if session is None:
+            found = self._sessions.get(key)
+            if found is None:
                 raise FrameError(f"frame without start of transfer, DTID {cid.dtid} from {cid.source_node_id}")
+            session = found
             if tid != session.tid or (tail & _TOGGLE) != session.toggle:
                 del self._sessions[key]
                 raise FrameError(f"toggle or transfer ID out of sequence, DTID {cid.dtid} from {cid.source_node_id}")

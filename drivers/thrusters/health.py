@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ["HealthLimits", "HealthMonitor", "ThrusterHealth"]
@@ -96,10 +96,11 @@ class _Track:
     rpm_expected: float = 0.0  # max_rpm·u through the slowest accepted spin-up lag
     rpm_command: float = 0.0  # max_rpm·u, now
     t_last: float | None = None
-    errors: deque = None  # (t, error_count) of the last second
+    errors: deque = field(default_factory=deque)  # (t, error_count) of the last second
     failures: int = 0
-    band: deque = None  # (t, lo, hi, command, expected) rpm per update: the history a status may reflect
-    rpms: deque = None  # (t, rpm) of the distinct statuses of the frozen check's window
+    # (t, lo, hi, command, expected) rpm per update: the history a status may reflect
+    band: deque = field(default_factory=deque)
+    rpms: deque = field(default_factory=deque)  # (t, rpm) of the distinct statuses of the frozen check's window
 
 
 class HealthMonitor:
