@@ -1,5 +1,6 @@
-"""The compiled kernel (:mod:`sitl.kernel_core`, and :mod:`sitl.kernel_batch` for statistics of
-many vehicles) behind the study, the batch and Monte Carlo.
+"""The compiled kernel (:mod:`sitl.kernel_batch`'s loop on :mod:`sitl.kernel_core`'s pieces) behind
+the study, the batch and Monte Carlo: a batch runs in blocks of ``LANES`` vehicles, a traced single
+run as a block of one lane, on the same compiled control law, plant, allocation and scoring.
 
 It is used when numba is installed (the ``sitl`` extra) unless ``AUV_SITL_KERNEL=numpy``; the
 numpy code of :mod:`sitl.study` and :mod:`sitl.montecarlo` stays the reference and the fallback.
@@ -150,8 +151,9 @@ def _alloc(vehicle):
 
 
 def pack(vehicle, scn, mode, drag, phase, noise, rand, gains, record: bool = False) -> tuple:
-    """The kernel's argument tuple (see :mod:`sitl.kernel_core`) for n vehicles; its last three
-    are the outputs stats (n, NS), trace and the record flag."""
+    """The kernel's arguments (P, stats, trace, record) for n vehicles: P the tuple of inputs
+    (:mod:`sitl.kernel_core` lists them), the outputs stats (n, NS) and trace (n, K, NT) (a dummy
+    (1, 1, NT) unless ``record``), and the record flag."""
     p = vehicle.model
     K, T = scn.n_samples, scn.period
     n = drag.shape[1]
@@ -177,39 +179,41 @@ def pack(vehicle, scn, mode, drag, phase, noise, rand, gains, record: bool = Fal
     stats = np.zeros((n, core.NS))
     trace = np.zeros((n if record else 1, K if record else 1, core.NT))
     return (
-        mass,
-        np.array(p.linear_drag, dtype=float),
-        np.array(p.quadratic_drag, dtype=float),
-        klin,
-        kquad,
-        g_w,
-        gains,
-        sk,
-        sm,
-        float(vehicle.control.bumpless_tau),
-        Bp,
-        B,
-        grp,
-        n_grp,
-        u_lim,
-        r_c,
-        rd_c,
-        rdd_c,
-        r_t,
-        win,
-        noise,
-        rand,
-        d_const,
-        a_sin,
-        omega,
-        np.ascontiguousarray(phase, dtype=float),
-        np.ascontiguousarray(np.stack([np.sin(omega * t), np.cos(omega * t)], axis=1)),  # the wave at t = kT
-        np.array(scn.reference.start, dtype=float),
-        float(T),
-        int(scn.substeps),
-        int(scn.sensors.delay_samples),
-        thr_tau,
-        thr_lim,
+        (
+            mass,
+            np.array(p.linear_drag, dtype=float),
+            np.array(p.quadratic_drag, dtype=float),
+            klin,
+            kquad,
+            g_w,
+            gains,
+            sk,
+            sm,
+            float(vehicle.control.bumpless_tau),
+            Bp,
+            B,
+            grp,
+            n_grp,
+            u_lim,
+            r_c,
+            rd_c,
+            rdd_c,
+            r_t,
+            win,
+            noise,
+            rand,
+            d_const,
+            a_sin,
+            omega,
+            np.ascontiguousarray(phase, dtype=float),
+            np.ascontiguousarray(np.stack([np.sin(omega * t), np.cos(omega * t)], axis=1)),  # the wave at t = kT
+            np.array(scn.reference.start, dtype=float),
+            float(T),
+            int(scn.substeps),
+            int(scn.sensors.delay_samples),
+            thr_tau,
+            thr_lim,
+        ),
         stats,
         trace,
         bool(record),
@@ -221,12 +225,11 @@ def run(vehicle, scn, mode, drag, phase, noise, rand, gains, record: bool = Fals
     ``noise`` (n, K, 8) or None; ``rand`` (n, K, 4) or None; ``gains`` a GainSet or (n, NG, 4).
     Returns (stats (n, NS), trace (n, K, NT) or None)."""
     args = pack(vehicle, scn, mode, drag, phase, noise, rand, gains, record)
-    stats, trace, n = args[-3], args[-2], args[3].shape[0]
-    if record:  # traces: one vehicle at a time
-        fn = core.run_serial
+    stats, trace, n = args[1], args[2], drag.shape[1]
+    if record:  # traces: each vehicle a block of one lane
+        fn = batch.run_serial
     else:  # statistics: blocks of batch.LANES vehicles, the same code whatever n
         fn = batch.run_batch_serial if n < PARALLEL_MIN else batch.run_batch
-        args = args[:-2]
     key = fn.__name__
     if key not in _COMPILE and available():
         t0 = time.perf_counter()

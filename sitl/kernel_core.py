@@ -1,5 +1,6 @@
-"""The compiled simulation kernel: plant (eq 1, RK4) + PD+NC / SMC / ISMC + allocation (eqs 31-33)
-+ bumpless mode switching, for N vehicles, in one loop written on scalars.
+"""The compiled simulation kernel's pieces: layout of its arrays, small maths, eq (1)'s derivative
+and the RK4 step of one lane of a work array. The loop that runs plant (eq 1, RK4) + PD+NC / SMC /
+ISMC + allocation (eqs 31-33) + bumpless mode switching over time is :mod:`sitl.kernel_batch`.
 
 This is the same arithmetic as the numpy reference (:mod:`sitl.montecarlo`, :mod:`sitl.study`
 on :mod:`autopilot.control` and :mod:`sitl.batch_plant`), re-expressed for numba: no objects, no
@@ -260,16 +261,11 @@ def plant_coeffs(mass, kl, kq, a_sin, W, ls, q):
 
 
 @jit_inline
-def rk4_lane(exact, W, ls, q, h, rc, rs, wave):
-    """One classical RK4 step of h on eq (1) (as sitl.plant.advance) for lane ``q`` of ``W``, in
-    place. The heading's cos, sin are carried by exact rotation; the wave [sin, cos] is rotated by
-    ``rc``, ``rs`` (= cos, sin(ω h/2)) to the half step and the end. ``exact``: rotations by libm
-    where |δ| ≥ SMALL (cos_sin_shift); False: Taylor always (branch-free, so that a loop over the
-    lanes vectorises), and row W_OK says whether every |δ| was below SMALL (if not, the caller
-    redoes the step with ``exact`` from the copy)."""
-    X, Y, Z, P = W[at(W_X, ls, q)], W[at(W_X + 1, ls, q)], W[at(W_X + 2, ls, q)], W[at(W_X + 3, ls, q)]
-    U, V, W_, R = W[at(W_X + 4, ls, q)], W[at(W_X + 5, ls, q)], W[at(W_X + 6, ls, q)], W[at(W_X + 7, ls, q)]
-    cp0, sp0, ws, wc = W[at(W_CP, ls, q)], W[at(W_SP, ls, q)], W[at(W_WS, ls, q)], W[at(W_WC, ls, q)]
+def deriv(c, s, U, V, Wz, R, sw, W, ls, q):
+    """Eq (1)'s right side at one RK4 stage for lane ``q`` of ``W`` (as sitl.plant.derivative):
+    η̇ = J(ψ)ν with c, s = cos ψ, sin ψ, and ν̇ = M⁻¹(τ + a sin(ωt + φ) − C(ν)ν − D(ν)ν) with
+    ``sw`` the wave's sine at the stage; τ (N, N m: heave with −g_w), a and the coefficients are
+    the lane's constant rows. Returns (Ẋ, Ẏ, Ż, ψ̇, u̇, v̇, ẇ, ṙ)."""
     F0, F1, F2, F3 = W[at(W_F, ls, q)], W[at(W_F + 1, ls, q)], W[at(W_F + 2, ls, q)], W[at(W_F + 3, ls, q)]
     a0, a1, a2, a3 = W[at(W_A, ls, q)], W[at(W_A + 1, ls, q)], W[at(W_A + 2, ls, q)], W[at(W_A + 3, ls, q)]
     m_u, m_v, dm = W[at(W_C, ls, q)], W[at(W_C + 1, ls, q)], W[at(W_C + 2, ls, q)]
@@ -279,6 +275,30 @@ def rk4_lane(exact, W, ls, q, h, rc, rs, wave):
     k_w, k_r = W[at(W_C + 9, ls, q)], W[at(W_C + 10, ls, q)]
     k_uu, k_vv = W[at(W_C + 11, ls, q)], W[at(W_C + 12, ls, q)]
     k_ww, k_rr = W[at(W_C + 13, ls, q)], W[at(W_C + 14, ls, q)]
+    return (
+        c * U - s * V,
+        s * U + c * V,
+        Wz,
+        R,
+        (F0 + a0 * sw + m_v * V * R - (k_u + k_uu * abs(U)) * U) * i_mu,
+        (F1 + a1 * sw - m_u * U * R - (k_v + k_vv * abs(V)) * V) * i_mv,
+        (F2 + a2 * sw - (k_w + k_ww * abs(Wz)) * Wz) * i_mw,
+        (F3 + a3 * sw - dm * U * V - (k_r + k_rr * abs(R)) * R) * i_Ir,
+    )
+
+
+@jit_inline
+def rk4_lane(exact, W, ls, q, h, rc, rs, wave):
+    """One classical RK4 step of h on eq (1) (as sitl.plant.advance) for lane ``q`` of ``W``, in
+    place: four stages of :func:`deriv` (inlined by numba, so the four are one straight run of
+    arithmetic, as fast as writing them out: benchmarks/bench_core.py). The heading's cos, sin are
+    carried by exact rotation; the wave [sin, cos] is rotated by ``rc``, ``rs`` (= cos, sin(ω h/2))
+    to the half step and the end. ``exact``: rotations by libm where |δ| ≥ SMALL (cos_sin_shift);
+    False: Taylor always (branch-free, so that a loop over the lanes vectorises), and row W_OK
+    says whether every |δ| was below SMALL (if not, the caller redoes the step with ``exact`` from
+    the copy)."""
+    U, V, W_, R = W[at(W_X + 4, ls, q)], W[at(W_X + 5, ls, q)], W[at(W_X + 6, ls, q)], W[at(W_X + 7, ls, q)]
+    cp0, sp0, ws, wc = W[at(W_CP, ls, q)], W[at(W_SP, ls, q)], W[at(W_WS, ls, q)], W[at(W_WC, ls, q)]
     h2 = 0.5 * h
     h6 = h / 6.0
     sa = sb = sc = 0.0
@@ -288,443 +308,20 @@ def rk4_lane(exact, W, ls, q, h, rc, rs, wave):
         sb = ws
         wc, ws = wc * rc - ws * rs, ws * rc + wc * rs
         sc = ws
-    # stage 1
-    x1 = cp0 * U - sp0 * V
-    y1 = sp0 * U + cp0 * V
-    p1 = R
-    u1 = (F0 + a0 * sa + m_v * V * R - (k_u + k_uu * abs(U)) * U) * i_mu
-    v1 = (F1 + a1 * sa - m_u * U * R - (k_v + k_vv * abs(V)) * V) * i_mv
-    w1 = (F2 + a2 * sa - (k_w + k_ww * abs(W_)) * W_) * i_mw
-    r1 = (F3 + a3 * sa - dm * U * V - (k_r + k_rr * abs(R)) * R) * i_Ir
-    # stage 2
-    Ub, Vb, Wb, Rb = U + h2 * u1, V + h2 * v1, W_ + h2 * w1, R + h2 * r1
-    d2 = h2 * p1
+    k1 = deriv(cp0, sp0, U, V, W_, R, sa, W, ls, q)
+    d2 = h2 * k1[3]
     cp, sp = cos_sin_shift(cp0, sp0, d2) if exact else taylor_shift(cp0, sp0, d2)
-    x2 = cp * Ub - sp * Vb
-    y2 = sp * Ub + cp * Vb
-    z2, p2 = Wb, Rb
-    u2 = (F0 + a0 * sb + m_v * Vb * Rb - (k_u + k_uu * abs(Ub)) * Ub) * i_mu
-    v2 = (F1 + a1 * sb - m_u * Ub * Rb - (k_v + k_vv * abs(Vb)) * Vb) * i_mv
-    w2 = (F2 + a2 * sb - (k_w + k_ww * abs(Wb)) * Wb) * i_mw
-    r2 = (F3 + a3 * sb - dm * Ub * Vb - (k_r + k_rr * abs(Rb)) * Rb) * i_Ir
-    # stage 3
-    Ub, Vb, Wb, Rb = U + h2 * u2, V + h2 * v2, W_ + h2 * w2, R + h2 * r2
-    d3 = h2 * p2
+    k2 = deriv(cp, sp, U + h2 * k1[4], V + h2 * k1[5], W_ + h2 * k1[6], R + h2 * k1[7], sb, W, ls, q)
+    d3 = h2 * k2[3]
     cp, sp = cos_sin_shift(cp0, sp0, d3) if exact else taylor_shift(cp0, sp0, d3)
-    x3 = cp * Ub - sp * Vb
-    y3 = sp * Ub + cp * Vb
-    z3, p3 = Wb, Rb
-    u3 = (F0 + a0 * sb + m_v * Vb * Rb - (k_u + k_uu * abs(Ub)) * Ub) * i_mu
-    v3 = (F1 + a1 * sb - m_u * Ub * Rb - (k_v + k_vv * abs(Vb)) * Vb) * i_mv
-    w3 = (F2 + a2 * sb - (k_w + k_ww * abs(Wb)) * Wb) * i_mw
-    r3 = (F3 + a3 * sb - dm * Ub * Vb - (k_r + k_rr * abs(Rb)) * Rb) * i_Ir
-    # stage 4
-    Ub, Vb, Wb, Rb = U + h * u3, V + h * v3, W_ + h * w3, R + h * r3
-    d4 = h * p3
+    k3 = deriv(cp, sp, U + h2 * k2[4], V + h2 * k2[5], W_ + h2 * k2[6], R + h2 * k2[7], sb, W, ls, q)
+    d4 = h * k3[3]
     cp, sp = cos_sin_shift(cp0, sp0, d4) if exact else taylor_shift(cp0, sp0, d4)
-    x4 = cp * Ub - sp * Vb
-    y4 = sp * Ub + cp * Vb
-    z4, p4 = Wb, Rb
-    u4 = (F0 + a0 * sc + m_v * Vb * Rb - (k_u + k_uu * abs(Ub)) * Ub) * i_mu
-    v4 = (F1 + a1 * sc - m_u * Ub * Rb - (k_v + k_vv * abs(Vb)) * Vb) * i_mv
-    w4 = (F2 + a2 * sc - (k_w + k_ww * abs(Wb)) * Wb) * i_mw
-    r4 = (F3 + a3 * sc - dm * Ub * Vb - (k_r + k_rr * abs(Rb)) * Rb) * i_Ir
-    X += h6 * (x1 + 2.0 * (x2 + x3) + x4)
-    Y += h6 * (y1 + 2.0 * (y2 + y3) + y4)
-    Z += h6 * (W_ + 2.0 * (z2 + z3) + z4)
-    dP = h6 * (p1 + 2.0 * (p2 + p3) + p4)
-    P += dP
+    k4 = deriv(cp, sp, U + h * k3[4], V + h * k3[5], W_ + h * k3[6], R + h * k3[7], sc, W, ls, q)
+    for i in range(8):  # X Y Z ψ u v w r
+        W[at(W_X + i, ls, q)] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+    dP = h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])  # ψ's step, by which its cos, sin turn
     cp0, sp0 = cos_sin_shift(cp0, sp0, dP) if exact else taylor_shift(cp0, sp0, dP)
-    U += h6 * (u1 + 2.0 * (u2 + u3) + u4)
-    V += h6 * (v1 + 2.0 * (v2 + v3) + v4)
-    W_ += h6 * (w1 + 2.0 * (w2 + w3) + w4)
-    R += h6 * (r1 + 2.0 * (r2 + r3) + r4)
-    W[at(W_X, ls, q)], W[at(W_X + 1, ls, q)], W[at(W_X + 2, ls, q)], W[at(W_X + 3, ls, q)] = X, Y, Z, P
-    W[at(W_X + 4, ls, q)], W[at(W_X + 5, ls, q)], W[at(W_X + 6, ls, q)], W[at(W_X + 7, ls, q)] = U, V, W_, R
     W[at(W_CP, ls, q)], W[at(W_SP, ls, q)], W[at(W_WS, ls, q)], W[at(W_WC, ls, q)] = cp0, sp0, ws, wc
     small = (abs(d2) < SMALL) & (abs(d3) < SMALL) & (abs(d4) < SMALL) & (abs(dP) < SMALL)
     W[at(W_OK, ls, q)] = 1.0 if small else 0.0
-
-
-@jit
-def advance(x, F, W, g_w, h, n_sub, wv, rc, rs, cp0, sp0, wave):
-    """``n_sub`` RK4 steps of ``h`` on the 8-state ``x`` in place; held force ``F`` (4,) plus the
-    wave (as sitl.plant.advance). ``W`` (NW,) the one-lane work array with its constant rows
-    (:func:`plant_coeffs`); ``cp0``, ``sp0`` are cos, sin of ``x[3]``, then carried from step to
-    step by the exact rotation; ``wv`` = [sin, cos] of the wave's angle at the start, carried in
-    place to the end by ``rc``, ``rs`` = cos, sin(ω h/2)."""
-    for i in range(8):
-        W[W_X + i] = x[i]
-    for i in range(4):
-        W[W_F + i] = F[i]
-    W[W_F + 2] = F[2] - g_w
-    W[W_CP], W[W_SP], W[W_WS], W[W_WC] = cp0, sp0, wv[0], wv[1]
-    for _ in range(n_sub):
-        rk4_lane(True, W, 1, 0, h, rc, rs, wave)
-    for i in range(8):
-        x[i] = W[W_X + i]
-    wv[0], wv[1] = W[W_WS], W[W_WC]
-
-
-# ------------------------------------------------------------------------- one vehicle
-@jit
-def run_vehicle(
-    j,
-    mass,
-    nom_lin,
-    nom_quad,
-    klin,
-    kquad,
-    g_w,
-    gains,
-    sched_k,
-    sched_mode,
-    tau,
-    Bp,
-    B,
-    grp,
-    n_grp,
-    u_lim,
-    r_c,
-    rd_c,
-    rdd_c,
-    r_t,
-    win,
-    noise,
-    rand,
-    d_const,
-    a_sin,
-    omega,
-    phase,
-    wave_t,
-    x0,
-    T,
-    n_sub,
-    delay,
-    thr_tau,
-    thr_lim,
-    stats,
-    trace,
-    rec,
-):
-    K = r_c.shape[0]
-    g = gains[j]
-    kl, kq = klin[j], kquad[j]
-    has_noise = noise.shape[1] > 0
-    has_rand = rand.shape[1] > 0
-    wave = a_sin[0] != 0.0 or a_sin[1] != 0.0 or a_sin[2] != 0.0 or a_sin[3] != 0.0
-    s_limit = g[G_FLAGS, 0]
-    smc_sign = g[G_FLAGS, 1] != 0.0
-    ismc_sign = g[G_FLAGS, 2] != 0.0
-    decay = math.exp(-T / tau) if tau > 0.0 else 0.0
-    x = np.zeros(8)
-    for i in range(4):
-        x[i] = x0[i]
-    hist = np.zeros((delay + 1, 10))  # x, then cos and sin of its ψ
-    eta_m, nu_m = np.empty(4), np.empty(4)
-    e, ed, a, Fn = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
-    F, Fd, F_lost, s = np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4)
-    offset, F_last = np.zeros(4), np.zeros(4)
-    integ, s0 = np.zeros(4), np.zeros(4)
-    hold = np.empty(4)
-    u, u_ss, scale = np.zeros(8), np.zeros(8), np.ones(n_grp)
-    F_del, F_ss, held = np.zeros(4), np.zeros(4), np.empty(4)
-    h_sub = T / n_sub
-    Wp = np.empty(NW)
-    plant_coeffs(mass, kl, kq, a_sin, Wp, 1, 0)
-    wv = np.empty(2)
-    rc, rs = math.cos(omega * 0.5 * h_sub), math.sin(omega * 0.5 * h_sub)
-    c_ph, s_ph = math.cos(phase[j]), math.sin(phase[j])
-    lf = -math.expm1(-h_sub / thr_tau) if thr_tau > 0.0 else 1.0
-    mean_ratio = thr_tau / h_sub * lf
-    mode = STANDBY
-    engaged = True
-    have_s0 = False
-    have_lost = False
-    n_ev = sched_k.shape[0]
-    ev = 0
-    sum_e2, sum_F2 = np.zeros(4), np.zeros(4)
-    sum_u2, n_sat, max_err, n_win = 0.0, 0.0, 0.0, 0.0
-    for k in range(K):
-        # measurement: truth d samples ago (the first sample until then), plus noise
-        cP, sP = math.cos(x[3]), math.sin(x[3])  # for the plant now, the controller later
-        hk = hist[k % (delay + 1)]
-        for i in range(8):
-            hk[i] = x[i]
-        hk[8], hk[9] = cP, sP
-        src = k - delay if k >= delay else 0
-        hm = hist[src % (delay + 1)]
-        for i in range(4):
-            eta_m[i] = hm[i]
-            nu_m[i] = hm[4 + i]
-        if has_noise:
-            for i in range(4):
-                eta_m[i] = eta_m[i] + noise[j, k, i]
-                nu_m[i] = nu_m[i] + noise[j, k, 4 + i]
-        # mode schedule (ControllerBank.switch)
-        while ev < n_ev and sched_k[ev] <= k:
-            m_new = sched_mode[ev]
-            ev += 1
-            if m_new != mode:
-                mode = m_new
-                engaged = False
-                for i in range(4):
-                    integ[i] = 0.0
-                have_s0 = False
-        # controller (ControllerBank.step)
-        if mode == STANDBY:
-            for i in range(4):
-                F[i] = 0.0
-                offset[i] = 0.0
-                F_last[i] = 0.0
-                s[i] = 0.0
-        else:
-            psi = eta_m[3]
-            if psi == hm[3]:  # no heading noise: the cos, sin computed with the truth
-                c, sn = hm[8], hm[9]
-            else:
-                c, sn = math.cos(psi), math.sin(psi)
-            for i in range(4):
-                e[i] = r_c[k, i] - eta_m[i]
-            e[3] = wrap(e[3])
-            ed[0] = rd_c[k, 0] - (c * nu_m[0] - sn * nu_m[1])
-            ed[1] = rd_c[k, 1] - (sn * nu_m[0] + c * nu_m[1])
-            ed[2] = rd_c[k, 2] - nu_m[2]
-            ed[3] = rd_c[k, 3] - nu_m[3]
-            if mode == PD:
-                for i in range(4):
-                    a[i] = rdd_c[k, i] + g[G_KV, i] * ed[i] + g[G_KX, i] * e[i]
-                    s[i] = 0.0
-            elif mode == SMC:
-                for i in range(4):
-                    lam = g[G_LAM, i]
-                    s[i] = ed[i] + lam * e[i]
-                    sw = sgn(s[i]) if smc_sign else math.tanh(s[i] / g[G_SMC_OMEGA, i])
-                    a[i] = rdd_c[k, i] + lam * ed[i] + g[G_SMC_KSW, i] * sw
-            else:  # ISMC, eqs (16), (30) with conditional integration and the |s| bound
-                if have_lost:
-                    ln0 = c * F_lost[0] - sn * F_lost[1]
-                    ln1 = sn * F_lost[0] + c * F_lost[1]
-                for i in range(4):
-                    if have_lost:
-                        ln = ln0 if i == 0 else (ln1 if i == 1 else F_lost[i])
-                        if abs(ln) > 1e-9 and sgn(e[i]) == sgn(ln):
-                            integ[i] = integ[i] + 0.0
-                        else:
-                            integ[i] = integ[i] + T * e[i]
-                    else:
-                        integ[i] = integ[i] + T * e[i]
-                for i in range(4):
-                    kp, ki, kd = g[G_KP, i], g[G_KI, i], g[G_KD, i]
-                    s_raw = kp * e[i] + ki * integ[i] + kd * ed[i]
-                    if not have_s0:
-                        s0[i] = s_raw
-                    si = s_raw - s0[i]
-                    bound = s_limit * g[G_ISMC_OMEGA, i]
-                    sc_ = min(max(si, -bound), bound)
-                    if sc_ != si:
-                        integ[i] = integ[i] - (si - sc_) / ki
-                        si = sc_
-                    s[i] = si
-                    sw = sgn(si) if ismc_sign else math.tanh(si / g[G_ISMC_OMEGA, i])
-                    a[i] = rdd_c[k, i] + (kp * ed[i] + ki * e[i] + g[G_ISMC_KSW, i] * sw) / kd
-                have_s0 = True
-            inverse_dynamics(mass, nom_lin, nom_quad, nu_m, c, sn, a, Fn)
-            if not engaged:
-                for i in range(4):
-                    offset[i] = F_last[i] - Fn[i] if tau > 0.0 else 0.0
-                engaged = True
-            for i in range(4):
-                F[i] = Fn[i] + offset[i]
-                offset[i] = offset[i] * decay
-                F_last[i] = F[i]
-        # allocation, eqs (31)-(33), direction-keeping desaturation per thruster group
-        finite = True
-        for i in range(4):
-            if not math.isfinite(F[i]):
-                finite = False
-        for i in range(8):
-            acc = 0.0
-            if finite:
-                for q in range(4):
-                    acc += Bp[i, q] * F[q]
-            u[i] = acc
-        for q in range(n_grp):
-            scale[q] = 1.0
-        for i in range(8):  # each group scaled until every thruster is inside its own range
-            if u[i] > 0.0:
-                ratio = u_lim[0, i] / u[i]
-            elif u[i] < 0.0:
-                ratio = u_lim[1, i] / -u[i]
-            else:
-                ratio = math.inf
-            if ratio < scale[grp[i]]:
-                scale[grp[i]] = ratio
-        sat = not finite
-        for q in range(n_grp):
-            if scale[q] < 1.0:
-                sat = True
-        for i in range(8):
-            u[i] = min(max(u[i] * scale[grp[i]], -u_lim[1, i]), u_lim[0, i])
-        for q in range(4):
-            acc = 0.0
-            for i in range(8):
-                acc += B[q, i] * u[i]
-            Fd[q] = acc
-            F_lost[q] = (F[q] if finite else 0.0) - acc
-        have_lost = True
-        # scoring on the truth
-        if win[k]:
-            m = 0.0
-            isnan = False
-            for i in range(4):
-                ei = r_t[k, i] - x[i]
-                if i == 3:
-                    ei = wrap(ei)
-                sum_e2[i] += ei * ei
-                sum_F2[i] += F[i] * F[i]
-                if ei != ei:
-                    isnan = True
-                elif abs(ei) > m:
-                    m = abs(ei)
-            for i in range(8):
-                sum_u2 += u[i] * u[i]
-            if sat:
-                n_sat += 1.0
-            n_win += 1.0
-            if not isnan and m > max_err:
-                max_err = m
-        if rec:
-            tr = trace[j, k]
-            for i in range(4):
-                tr[T_ETA + i] = x[i]
-                tr[T_NU + i] = x[4 + i]
-                tr[T_REF + i] = r_t[k, i]
-                tr[T_F + i] = F[i]
-                tr[T_FD + i] = Fd[i]
-                tr[T_S + i] = s[i]
-            for i in range(8):
-                tr[T_U + i] = u[i]
-            tr[T_SAT] = 1.0 if sat else 0.0
-            tr[T_MODE] = mode
-        # the plant over [t, t + T]: delivered force + disturbances held, the wave varying
-        for i in range(4):
-            hold[i] = Fd[i] + d_const[i]
-            if has_rand:
-                hold[i] = hold[i] + rand[j, k, i]
-        if wave:  # sin, cos of ω t + φ by the sum formula on the shared table of ω t
-            wv[0] = wave_t[k, 0] * c_ph + wave_t[k, 1] * s_ph
-            wv[1] = wave_t[k, 1] * c_ph - wave_t[k, 0] * s_ph
-        if thr_tau <= 0.0:
-            advance(x, hold, Wp, g_w, h_sub, n_sub, wv, rc, rs, cP, sP, wave)
-        else:  # the delivered force lags B·steady(u): hold its exact mean over each RK4 step
-            thruster_steady(u, thr_lim, u_ss)
-            for q in range(4):
-                acc = 0.0
-                for i in range(8):
-                    acc += B[q, i] * u_ss[i]
-                F_ss[q] = acc
-            for js in range(n_sub):
-                for q in range(4):
-                    held[q] = (F_ss[q] + (F_del[q] - F_ss[q]) * mean_ratio) + (hold[q] - Fd[q])
-                if js > 0:
-                    cP, sP = math.cos(x[3]), math.sin(x[3])
-                advance(x, held, Wp, g_w, h_sub, 1, wv, rc, rs, cP, sP, wave)
-                for q in range(4):
-                    F_del[q] = F_del[q] + (F_ss[q] - F_del[q]) * lf
-    st = stats[j]
-    for i in range(4):
-        st[S_E2 + i] = sum_e2[i]
-        st[S_F2 + i] = sum_F2[i]
-    st[S_U2] = sum_u2
-    st[S_SAT] = n_sat
-    st[S_MAXERR] = max_err
-    st[S_NWIN] = n_win
-    fin = 1.0
-    for i in range(8):
-        if not math.isfinite(x[i]):
-            fin = 0.0
-    st[S_FINITE] = fin
-
-
-@jit
-def run_serial(
-    mass,
-    nom_lin,
-    nom_quad,
-    klin,
-    kquad,
-    g_w,
-    gains,
-    sched_k,
-    sched_mode,
-    tau,
-    Bp,
-    B,
-    grp,
-    n_grp,
-    u_lim,
-    r_c,
-    rd_c,
-    rdd_c,
-    r_t,
-    win,
-    noise,
-    rand,
-    d_const,
-    a_sin,
-    omega,
-    phase,
-    wave_t,
-    x0,
-    T,
-    n_sub,
-    delay,
-    thr_tau,
-    thr_lim,
-    stats,
-    trace,
-    rec,
-):
-    """Each vehicle in turn on the calling thread, with its trace when ``rec`` (the study; batch
-    statistics run on :mod:`sitl.kernel_batch`, several vehicles at once)."""
-    for j in range(klin.shape[0]):
-        run_vehicle(
-            j,
-            mass,
-            nom_lin,
-            nom_quad,
-            klin,
-            kquad,
-            g_w,
-            gains,
-            sched_k,
-            sched_mode,
-            tau,
-            Bp,
-            B,
-            grp,
-            n_grp,
-            u_lim,
-            r_c,
-            rd_c,
-            rdd_c,
-            r_t,
-            win,
-            noise,
-            rand,
-            d_const,
-            a_sin,
-            omega,
-            phase,
-            wave_t,
-            x0,
-            T,
-            n_sub,
-            delay,
-            thr_tau,
-            thr_lim,
-            stats,
-            trace,
-            rec,
-        )

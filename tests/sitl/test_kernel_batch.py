@@ -9,6 +9,7 @@ import pytest
 
 pytest.importorskip("numba")
 
+from sitl import kernel  # noqa: E402
 from sitl import kernel_batch as kb  # noqa: E402
 from sitl import kernel_core as kc  # noqa: E402
 from sitl.montecarlo import draw_runs, run_rng, simulate_batch  # noqa: E402
@@ -51,7 +52,7 @@ def test_simd_block_steps_each_lane_as_the_single_vehicle_step():
     one = [alone(q, True) for q in range(L)]
     # the fast lane is one where Taylor-only rotations would be wrong: the fallback must run
     assert np.max(np.abs(alone(3, False) - one[3])) > 1e-9
-    kb.advance_lanes(W, h, n_sub, rc, rs, True)
+    kb.advance_lanes(W, L, h, n_sub, rc, rs, True)
     block = W[: kc.W_F * L].reshape(kc.W_F, L).T
     for q in range(L):
         np.testing.assert_allclose(block[q], one[q], rtol=1e-14, atol=1e-14, err_msg=f"lane {q}")
@@ -78,6 +79,25 @@ def test_a_vehicle_gives_the_same_figures_in_any_block_position(vehicle, mode):
             want = want[..., first : first + 1]
             np.testing.assert_array_equal(got, want, err_msg=f)
     assert np.all(np.isfinite(whole.rms_error)) and not whole.unstable.any()
+
+
+@pytest.mark.parametrize("mode", ["pd", "ismc"])
+def test_a_block_of_one_is_a_lane_of_a_block(vehicle, mode):
+    # the traced single run (run_serial: each vehicle a block of one lane) and a block of LANES
+    # are one compiled loop at two widths. LLVM fuses multiply-adds differently in the SIMD and
+    # the straight code, so they agree to rounding (a few 1e-14 relative after the closed loop
+    # has carried it 8 s), saturation and mode exactly
+    scn = _scenario()
+    n = kb.LANES + 3  # a full block and one with spare lanes
+    d = draw_runs(scn, 9, 0, n, 0.2, True)
+    one, tr_one = kernel.run(vehicle, scn, mode, d.drag, d.phase, d.noise, d.rand, vehicle.control.gains, True)
+    P, stats, trace, _ = kernel.pack(vehicle, scn, mode, d.drag, d.phase, d.noise, d.rand, vehicle.control.gains, True)
+    kb.run_batch_serial(P, stats, trace, True)
+    assert np.all(one[:, kc.S_NWIN] > 0) and np.all(one[:, kc.S_FINITE] == 1.0)
+    assert np.any(tr_one[:, :, kc.T_SAT] != 0.0) and len(set(tr_one[:, :, kc.T_MODE].ravel().tolist())) == 1
+    np.testing.assert_allclose(one, stats, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(tr_one, trace, rtol=1e-12, atol=1e-10)
+    np.testing.assert_array_equal(tr_one[:, :, kc.T_SAT :], trace[:, :, kc.T_SAT :])
 
 
 def test_draws_are_the_per_call_numbers(vehicle):
