@@ -112,41 +112,9 @@ def _lanes(L):
         ``stats``, and into ``trace`` when ``rec``. ``P`` is :func:`sitl.kernel.pack`'s tuple of inputs
         (:mod:`sitl.kernel_core` lists them). Compiled from this one source for ``run_block``
         (L = LANES) and ``run_one`` (L = 1): one control law, plant, allocation and scoring."""
-        (
-            mass,
-            nom_lin,
-            nom_quad,
-            klin,
-            kquad,
-            g_w,
-            gains,
-            sched_k,
-            sched_mode,
-            tau,
-            Bp,
-            B,
-            grp,
-            n_grp,
-            u_lim,
-            r_c,
-            rd_c,
-            rdd_c,
-            r_t,
-            win,
-            noise,
-            rand,
-            d_const,
-            a_sin,
-            omega,
-            phase,
-            wave_t,
-            x0,
-            T,
-            n_sub,
-            delay,
-            thr_tau,
-            thr_lim,
-        ) = P
+        mass, nom_lin, nom_quad, klin, kquad, g_w, gains, sched_k, sched_mode, tau = P[:10]
+        Bp, B, grp, n_grp, u_lim, r_c, rd_c, rdd_c, r_t, win, noise, rand = P[10:22]
+        d_const, a_sin, omega, phase, wave_t, x0, T, n_sub, delay, thr_tau, thr_lim = P[22:]
         n = klin.shape[0]
         K = r_c.shape[0]
         has_noise = noise.shape[1] > 0
