@@ -18,7 +18,7 @@ Rewrites that make it fast (all agree with the reference to rounding):
 - the RK4 step works on a flat work array (W_* rows, :func:`rk4_lane`), so that
   :mod:`sitl.kernel_batch` runs it as one SIMD loop over a block of vehicles.
 
-Packed inputs (all float64 unless said):
+The inputs, in the order of the tuple P that :func:`sitl.kernel.pack` builds (float64 unless said):
 - ``mass`` (4,) M's diagonal; ``nom_lin``, ``nom_quad`` (4,) the controller's drag model;
 - ``klin``, ``kquad`` (n, 4) each vehicle's true drag; ``g_w`` net buoyancy (N);
 - ``gains`` (n, NG, 4) rows G_* below, per vehicle (a sweep runs many gain sets in one call);
@@ -291,8 +291,9 @@ def deriv(c, s, U, V, Wz, R, sw, W, ls, q):
 def rk4_lane(exact, W, ls, q, h, rc, rs, wave):
     """One classical RK4 step of h on eq (1) (as sitl.plant.advance) for lane ``q`` of ``W``, in
     place: four stages of :func:`deriv` (inlined by numba, so the four are one straight run of
-    arithmetic, as fast as writing them out: benchmarks/bench_core.py). The heading's cos, sin are
-    carried by exact rotation; the wave [sin, cos] is rotated by ``rc``, ``rs`` (= cos, sin(ω h/2))
+    arithmetic; measured with benchmarks/bench_core.py against the four stages written out: the
+    single run as fast, the batch within the noise of a shared machine, < 10 %). The heading's
+    cos, sin are carried by exact rotation; the wave [sin, cos] is rotated by ``rc``, ``rs`` (= cos, sin(ω h/2))
     to the half step and the end. ``exact``: rotations by libm where |δ| ≥ SMALL (cos_sin_shift);
     False: Taylor always (branch-free, so that a loop over the lanes vectorises), and row W_OK
     says whether every |δ| was below SMALL (if not, the caller redoes the step with ``exact`` from
