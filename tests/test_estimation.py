@@ -361,3 +361,26 @@ def test_without_any_sensor_the_filter_keeps_up_and_sigma_grows(vehicle):
     assert est.t >= 100.0 - CFG.horizon
     assert np.all(e.sigma_eta[:3] > 10 * s0[:3])
     assert est.on_pressure(99.9, 0.0) and est.estimate(100.0).sigma_eta[2] < 0.01  # and it recovers
+
+
+def test_reported_dvl_std_is_the_drift_not_white_noise(vehicle):
+    # The A50's position report carries a std that grows as √t since its reset: the 1σ of its
+    # accumulated drift, which the filter's p state already carries. Counted again as white
+    # noise (3 cm here against a 1 mm floor) it made the filter ignore the report and integrate
+    # the noisy DVL velocity instead (issue 9: sway tracking). With p modelled the report
+    # weighs the same whatever std it states; without p (position_drift 0) the std still counts.
+    from dataclasses import replace
+
+    def after(cfg, std):
+        est = StateEstimator(vehicle.model, cfg)
+        est.reset(0.0, sigma=(0.01, 0.01, 0.01, 1e-3, 0.01, 0.01, 0.01, 1e-3, 10, 10, 10, 2))
+        est.on_position(0.1, 0.01, -0.01, std=std)
+        return est.estimate(0.1)
+
+    cfg = replace(CFG, dvl_position=0.001, position_drift=0.002)
+    quiet, loud = after(cfg, math.nan), after(cfg, 0.03)
+    np.testing.assert_allclose(loud.eta, quiet.eta, atol=1e-12)
+    assert loud.eta[0] == pytest.approx(0.01, abs=1e-3)  # the report is believed to its 1 mm
+    assert loud.eta[1] == pytest.approx(-0.01, abs=1e-3)
+    white = replace(cfg, position_drift=0.0)
+    assert abs(after(white, 0.03).eta[0]) < 0.5 * abs(after(white, math.nan).eta[0])

@@ -11,7 +11,8 @@ Measurements, each fused at its own timestamp t (s, the daemon's clock):
 - ``on_heading(t, psi)`` an absolute heading (rad), when there is one.
 - ``on_velocity(t, u, v, w, valid, fom)`` DVL body velocity (m/s); not fused when not valid;
   σ = max(figure of merit, ``dvl_velocity``).
-- ``on_position(t, x, y, valid, std)`` the DVL's position report (m, its local frame).
+- ``on_position(t, x, y, valid, std)`` the DVL's position report (m, its local frame);
+  σ = ``dvl_position`` (the reported std is the drift's, carried by p; see the method).
 - ``on_pressure(t, depth, valid)`` depth from the pressure sensor (m, down; the daemon turns
   pressure into depth: surface zero and formula stay with the sensor code).
 - ``on_thrust(t, F)`` the *delivered* body force (N, N·m; B·u after saturation) acting from t
@@ -219,7 +220,22 @@ class StateEstimator:
         return self._push("velocity", t, (u, v, w), (s, s, s), valid)
 
     def on_position(self, t: float, x: float, y: float, valid: bool = True, std: float = math.nan) -> bool:
-        s = _sig(std, self.cfg.dvl_position)
+        """The DVL's dead-reckoned position report (m). Its error is the random walk p
+        (``position_drift``) plus white noise of 1σ ``dvl_position``. The ``std`` a DVL reports
+        (the Water Linked A50's grows as √t since its reset) is the 1σ of that accumulated drift:
+        with p modelled (``position_drift`` > 0) it is p's, and counting it again as white noise
+        would make the filter ignore the report and fall back on integrating the noisy velocity
+        (about 3.5 mm/√s at 8 Hz, σ 1 cm/s, against the report's 2 mm/√s). Without p it is the
+        white noise (the larger of it and the floor)."""
+        c = self.cfg
+        s = c.dvl_position if c.position_drift > 0.0 else _sig(std, c.dvl_position)
+        if c.position_timing > 0.0 and self.t is not None:
+            # a report stamped δt off (the host read it late) is off by η̇·δt: per axis, at the
+            # filter's current rate (surge at 0.1 m/s and 0.1 s: 1 cm; sway at 0.01 m/s: 1 mm)
+            psi, u, v = self.x[3], self.x[4], self.x[5]
+            cp, sp = math.cos(psi), math.sin(psi)
+            dx, dy = c.position_timing * (cp * u - sp * v), c.position_timing * (sp * u + cp * v)
+            return self._push("position", t, (x, y), (math.hypot(s, dx), math.hypot(s, dy)), valid)
         return self._push("position", t, (x, y), (s, s), valid)
 
     def on_pressure(self, t: float, depth: float, valid: bool = True) -> bool:

@@ -18,8 +18,9 @@ class EstimatorParams:
 
     Measurement noise (1σ): ``gyro_rate`` FOG rate (rad/s); ``heading`` absolute heading (rad);
     ``dvl_velocity`` DVL body velocity (m/s; a larger figure of merit from the DVL wins);
-    ``dvl_position`` DVL position report (m; a larger reported std wins); ``depth`` depth from
-    pressure (m).
+    ``dvl_position`` DVL position report (m; the white part, see ``StateEstimator.on_position``);
+    ``position_timing`` 1σ of the report's time stamp (s; a host that reads it late stamps it
+    late): adds the filter's rate times it, per axis; ``depth`` depth from pressure (m).
 
     ``gate`` χ² thresholds (probability 0.999) for 1, 2 and 3 dof of the normalised innovation
     squared; ``reacquire`` consecutive rejections of one sensor after which its measurement is
@@ -38,6 +39,7 @@ class EstimatorParams:
     heading: float = math.radians(0.5)
     dvl_velocity: float = 0.01
     dvl_position: float = 0.05
+    position_timing: float = 0.0
     depth: float = 0.005
     gate: tuple = (10.83, 13.82, 16.27)
     reacquire: int = 5
@@ -54,6 +56,8 @@ class EstimatorParams:
             v = getattr(self, name)
             if len(v) != 4 or not all(math.isfinite(x) and x >= 0 for x in v):
                 raise ValueError(f"{name} must be 4 finite numbers >= 0, got {v!r}")
+        if not (math.isfinite(self.position_timing) and 0.0 <= self.position_timing <= 1.0):
+            raise ValueError(f"position_timing must be in [0, 1] s, got {self.position_timing!r}")
         if not (math.isfinite(self.position_drift) and self.position_drift >= 0):
             raise ValueError(f"position_drift must be >= 0 m/√s, got {self.position_drift!r}")
         for name in ("gyro_rate", "heading", "dvl_velocity", "dvl_position", "depth"):
