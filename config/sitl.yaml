@@ -74,25 +74,27 @@ control:
     # The paper's Section 5.1 gains fail the sampled-loop check with one sample of delay
     # (SMC ρ = 1.30, ISMC ρ = 1.32: a saturated ±50 N limit cycle). The linear gain of the
     # switching term is k_sw/Ω; k_sw stays (the disturbance bound) and the boundary layer of
-    # surge, sway and heave is widened from Ω = 0.5 to the frontier measured through the full
-    # stack with the predictor, Ω = 1.5 (k_sw/Ω 3.3 1/s): the narrowest where SMC and ISMC stay
-    # unsaturated and within 2× PD+NC's thrust under the SITL's sensor noise. ρ at one sample
-    # without the predictor: 0.92 (SMC), 0.95 (ISMC); with it (two samples) the delay-free
-    # 0.76 / 0.87. Yaw passes as printed (ρ = 0.91, 0.95) and keeps Ω = 0.5. See docs/gains.md.
+    # surge, sway and heave is widened from Ω = 0.5, per axis, to a margin above the frontier
+    # measured through the full stack with the predictor (Ω 1.5 in each, no margin there):
+    # surge 2.5, sway 1.5, heave 2.5 (k_sw/Ω 2, 3.3, 2 1/s), where SMC and ISMC stayed
+    # unsaturated and within 2× PD+NC's thrust in repeated flights on a loaded host. ρ at one
+    # sample without the predictor ≤ 0.92 (SMC), 0.95 (ISMC); with it (two samples) the
+    # delay-free ≤ 0.83 / 0.88. Yaw passes as printed (ρ = 0.91, 0.95) and keeps Ω = 0.5.
+    # See docs/gains.md ("The frontier with a margin").
     pd:                   # PD+NC = ISMC's equivalent control without switching
       k_x: [4.0, 4.0, 4.0, 0.5]     # 1/s²  (= k_i/k_d)
       k_v: [4.0, 4.0, 4.0, 1.0]     # 1/s   (= k_p/k_d)
     smc:
       lam: [4.0, 4.0, 4.0, 1.0]     # 1/s
       k_sw: [5.0, 5.0, 5.0, 1.0]    # m/s², m/s², m/s², rad/s²
-      omega: [1.5, 1.5, 1.5, 0.5]   # m/s, m/s, m/s, rad/s (paper: 0.5; yaw passes as printed)
+      omega: [2.5, 1.5, 2.5, 0.5]   # m/s, m/s, m/s, rad/s (paper: 0.5; yaw passes as printed)
       switching: tanh
     ismc:                 # surface s = k_p e + k_i ∫e + k_d ė (eq 16), in m/s (rad/s for yaw)
       k_p: [4.0, 4.0, 4.0, 1.0]     # 1/s
       k_i: [4.0, 4.0, 4.0, 0.5]     # 1/s²
       k_d: [1.0, 1.0, 1.0, 1.0]     # dimensionless
       k_sw: [5.0, 5.0, 5.0, 0.5]    # m/s², m/s², m/s², rad/s²
-      omega: [1.5, 1.5, 1.5, 0.5]   # m/s, m/s, m/s, rad/s (paper: 0.5; yaw as printed)
+      omega: [2.5, 1.5, 2.5, 0.5]   # m/s, m/s, m/s, rad/s (paper: 0.5; yaw as printed)
       s_limit: 3.0                  # anti-windup bound |s| ≤ 3Ω (units of Ω)
       switching: tanh
 

@@ -263,5 +263,8 @@ def gains_statement(flown, paper=None) -> dict:
             if value != printed:
                 out["departs_from_paper"][f"{law}.{name}"] = {"flown": value, "paper": printed}
     if out["departs_from_paper"]:
-        out["why"] = "see the scenario file's gains and docs/gains.md (the frontier measured through the full stack)"
+        out["why"] = (
+            "see the scenario file's gains and docs/gains.md (per axis, a margin above the frontier measured"
+            " through the full stack)"
+        )
     return out

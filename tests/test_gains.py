@@ -146,15 +146,17 @@ def test_measured_delay_in_seconds_flags_gains_the_configured_delay_passes(vehic
 
 def test_the_issues_gains_at_two_samples_match_the_issue(vehicle):
     # issue 9 measured the gains flown then (Ω 2.5): SMC ρ 1.04, ISMC 1.08 at two samples. The
-    # vehicle file now flies the frontier Ω 1.5 (docs/gains.md), which needs the predictor more:
-    # 1.12 / 1.15 at two samples without it
+    # vehicle file now flies, per axis, a margin above the frontier Ω 1.5 (docs/gains.md): surge
+    # and heave 2.5, sway 1.5, whose sway needs the predictor more: 1.12 / 1.15 at two samples
+    # without it (surge and heave as the issue's 1.04 / 1.08)
     gs = vehicle.control.gains
     wide = (2.5, 2.5, 2.5, 0.5)
     assert max(check_sampled("smc", replace(gs.smc, omega=wide), 0.1, 2).rho) == pytest.approx(1.04, abs=0.01)
     assert max(check_sampled("ismc", replace(gs.ismc, omega=wide), 0.1, 2).rho) == pytest.approx(1.08, abs=0.01)
-    assert gs.smc.omega == gs.ismc.omega == (1.5, 1.5, 1.5, 0.5)
-    assert max(check_sampled("smc", gs.smc, 0.1, 2).rho) == pytest.approx(1.12, abs=0.01)
-    assert max(check_sampled("ismc", gs.ismc, 0.1, 2).rho) == pytest.approx(1.15, abs=0.01)
+    assert gs.smc.omega == gs.ismc.omega == (2.5, 1.5, 2.5, 0.5)
+    smc, ismc = check_sampled("smc", gs.smc, 0.1, 2).rho, check_sampled("ismc", gs.ismc, 0.1, 2).rho
+    assert smc[1] == pytest.approx(1.12, abs=0.01) and ismc[1] == pytest.approx(1.15, abs=0.01)
+    assert smc[0] == pytest.approx(1.04, abs=0.01) and ismc[2] == pytest.approx(1.08, abs=0.01)
 
 
 # ---- the state predictor in front of the law ----------------------------------------------

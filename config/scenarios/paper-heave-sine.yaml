@@ -12,9 +12,10 @@ drag_factor: [1.25, 0.8333, 1.25, 0.8333]
 buoyancy: 2.5              # N, the plant's own net buoyancy (Table 2 W)
 # The paper's Section 5.1 gains, except the boundary layer Ω of surge, sway and heave: the
 # printed 0.5 saturates the thrusters under the SITL's sensor noise (paper-horizontal SMC/ISMC
-# 28/25 %, 5.4/5.5× PD+NC's thrust; paper-heave-step 11/37 %, 4.4/6.2×), so these fly the frontier measured
-# through the full stack, Ω 1.5, the vehicle file's (docs/gains.md). The orchestrator pushes
-# them over MAVLink before arming.
+# 28/25 %, 5.4/5.5× PD+NC's thrust; paper-heave-step 11/37 %, 4.4/6.2×), so these fly, as the
+# vehicle file does, a margin above the frontier measured through the full stack (Ω 1.5 in
+# each axis, no margin there): surge 2.5, sway 1.5, heave 2.5 (docs/gains.md). The
+# orchestrator pushes them over MAVLink before arming.
 gains:
   pd:                      # not in the paper: ISMC's equivalent control without switching
     k_x: [4.0, 4.0, 4.0, 0.5]
@@ -22,14 +23,14 @@ gains:
   smc:
     lam: [4.0, 4.0, 4.0, 1.0]
     k_sw: [5.0, 5.0, 5.0, 1.0]
-    omega: [1.5, 1.5, 1.5, 0.5]   # paper: 0.5 (the noise frontier, see above)
+    omega: [2.5, 1.5, 2.5, 0.5]   # paper: 0.5 (per axis, a margin above the frontier)
     switching: tanh
   ismc:
     k_p: [4.0, 4.0, 4.0, 1.0]
     k_i: [4.0, 4.0, 4.0, 0.5]
     k_d: [1.0, 1.0, 1.0, 1.0]
     k_sw: [5.0, 5.0, 5.0, 0.5]
-    omega: [1.5, 1.5, 1.5, 0.5]   # paper: 0.5 (the noise frontier, see above)
+    omega: [2.5, 1.5, 2.5, 0.5]   # paper: 0.5 (per axis, a margin above the frontier)
     switching: tanh
 steady_state: [50.0, 150.0]
 axes: [heave]

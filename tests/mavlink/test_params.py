@@ -26,7 +26,7 @@ def test_names_unique_short_and_complete(store):
     assert all(len(n) <= 16 for n in names)
     for n in ("PD_KX_X", "SMC_OMEGA_YAW", "ISMC_KP_Z", "ISMC_SLIM", "ISMC_SWITCH", "FS_GCS_TOUT", "FS_GCS_ACT"):
         assert n in names
-    assert store.get("ISMC_OMEGA_Z") == 1.5 and store.get("FS_GCS_ACT") == P.ACTION_CODES[Action.HOLD]
+    assert store.get("ISMC_OMEGA_Z") == 2.5 and store.get("FS_GCS_ACT") == P.ACTION_CODES[Action.HOLD]
 
 
 def test_set_valid_calls_on_change(store):

@@ -85,7 +85,7 @@ def test_frontier_figure_from_results(tmp_path):
 
 def test_results_state_where_the_gains_depart_from_the_papers():
     """Issue 9: a run that does not fly the paper's printed gains says so in results.json (the
-    paper-* scenarios fly the measured frontier Ω 1.5 instead of the printed 0.5)."""
+    paper-* scenarios fly, per axis, a margin above the measured frontier instead of the printed 0.5)."""
     import json
 
     from sitl.fullstack_results import gains_statement
@@ -93,7 +93,7 @@ def test_results_state_where_the_gains_depart_from_the_papers():
 
     st = json.loads(json.dumps(gains_statement(load_scenario("paper-horizontal").gains)))
     assert set(st["departs_from_paper"]) == {"smc.omega", "ismc.omega"}
-    assert st["departs_from_paper"]["ismc.omega"] == {"flown": [1.5, 1.5, 1.5, 0.5], "paper": [0.5, 0.5, 0.5, 0.5]}
+    assert st["departs_from_paper"]["ismc.omega"] == {"flown": [2.5, 1.5, 2.5, 0.5], "paper": [0.5, 0.5, 0.5, 0.5]}
     assert st["flown"]["ismc"]["k_sw"] == [5.0, 5.0, 5.0, 0.5] and "docs/gains.md" in st["why"]
     printed = gains_statement(load_scenario("study-horizontal").gains)
     assert printed["departs_from_paper"] == {} and "why" not in printed
