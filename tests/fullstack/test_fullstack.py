@@ -67,11 +67,12 @@ def test_tank_step_phases(tmp_path):
 
 
 def test_paper_horizontal_ismc_tracks_best(tmp_path):
-    """Issue 9: the paper's gains with the measured frontier Ω 1.5 in surge, sway and heave
-    (docs/gains.md; the printed 0.5 saturate under the sensor noise) through the EKF and the
-    state predictor: no saturation, SMC and ISMC within twice PD+NC's thrust, and ISMC ≤ SMC ≤
-    PD+NC in surge and sway tracking, 2 m under water. At speedup 1: on a loaded 2-core machine
-    speedup 10 may not be held, and the saturation grows with the daemon's lateness."""
+    """Issue 9: the paper's gains with, per axis, a margin above the measured frontier (Ω 2.5 /
+    1.5 / 2.5 in surge / sway / heave, docs/gains.md; the printed 0.5 saturate under the sensor
+    noise) through the EKF and the state predictor: no saturation, SMC and ISMC within twice
+    PD+NC's thrust, and ISMC ≤ SMC ≤ PD+NC in surge and sway tracking, 2 m under water. At
+    speedup 1: on a loaded 2-core machine speedup 10 may not be held, and the saturation grows
+    with the daemon's lateness."""
     rc, res, out = run("paper-horizontal", tmp_path, speedup=1.0)
     assert rc == 0, out
     # the scenario's gains fly: pushed over MAVLink, or nothing to push (the vehicle file's are the same)
@@ -79,10 +80,10 @@ def test_paper_horizontal_ismc_tracks_best(tmp_path):
     ph = {p["controller"]: p for p in res["phases"]}
     for name, p in ph.items():
         assert p["saturated_fraction"] <= 0.01, (name, p["saturated_fraction"])  # the limit cycle was 45 %
-        # the issue's bound is 2× PD+NC; single flights at Ω 1.5 gave ISMC 1.38× and 2.00× (the
-        # chatter grows with the daemon's lateness on a loaded machine): one flight is judged with
-        # room for that spread, the delay's limit cycle was 5-9×
-        assert p["rms_thrust"] <= 2.5 * ph["pd"]["rms_thrust"], (name, p["rms_thrust"], ph["pd"]["rms_thrust"])
+        # the issue's bound, 2× PD+NC: at Ω 1.5 in each axis single flights gave ISMC 1.38× to
+        # 2.00×; with the margin, four flights at speedup 10 on a loaded host (load 4-7) gave
+        # SMC 1.13-1.60× and ISMC 1.26-1.61× (the delay's limit cycle was 5-9×)
+        assert p["rms_thrust"] <= 2.0 * ph["pd"]["rms_thrust"], (name, p["rms_thrust"], ph["pd"]["rms_thrust"])
         assert min(p["within_3sigma"].values()) >= 0.95, (name, p["within_3sigma"])
         assert {"dvl", "gyro", "pressure"} <= set(p["delay_s"]), p["delay_s"]
     for a in ("surge", "sway"):
