@@ -106,8 +106,7 @@ daemon:                   # the onboard daemon: drivers, estimator, failsafes, l
     actuation_delay: 0.01 # s, thrust command → force (CAN frame, ESC, propeller spin-up not modelled)
     ekf:                  # autopilot.estimation.EstimatorParams (docs/estimation.md)
       force_noise: [4.0, 4.0, 4.0, 1.0]   # N/√Hz, N·m/√Hz: unmodelled force (waves, thrust error)
-      bias_walk: [5.0, 5.0, 0.5, 0.2]     # N/√s: random walk of the force bias b (buoyancy, current,
-                                          # waves: 10 N at 0.13 Hz change by up to 8 N/s in surge, sway)
+      bias_walk: [2.0, 2.0, 0.5, 0.2]     # N/√s: random walk of the force bias b (buoyancy, current)
       position_drift: 0.002               # m/√s: random walk of the DVL position report's error
       dvl_velocity: 0.01                  # m/s, 1σ floor (a larger figure of merit wins)
       dvl_position: 0.001                 # m, 1σ white noise of the DVL position report (its drift is p's)
