@@ -384,3 +384,29 @@ def test_reported_dvl_std_is_the_drift_not_white_noise(vehicle):
     assert loud.eta[1] == pytest.approx(-0.01, abs=1e-3)
     white = replace(cfg, position_drift=0.0)
     assert abs(after(white, 0.03).eta[0]) < 0.5 * abs(after(white, math.nan).eta[0])
+
+
+def test_a_late_read_position_report_weighs_by_the_rate_per_axis(vehicle):
+    # A report the host reads late is stamped late and is off by the rate times the delay. At
+    # 0.1 m/s in surge and none in sway, position_timing 0.1 s makes the surge component 1 cm
+    # uncertain and leaves sway at its 1 mm: without it, at speedup 10, SMC chattered in surge.
+    from dataclasses import replace
+
+    def after(timing):
+        cfg = replace(CFG, dvl_position=0.001, position_drift=0.002, position_timing=timing)
+        est = StateEstimator(vehicle.model, cfg)
+        est.reset(0.0, nu=(0.1, 0.0, 0.0, 0.0), sigma=(5e-3, 5e-3, 0.01, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1, 1, 1, 1))
+        est.on_thrust(0.0, (vehicle.model.k_u * 0.1 + vehicle.model.k_uu * 0.01, 0.0, 0.0, 0.0))
+        est.estimate(0.1)
+        x0 = est.state_at(0.1)
+        est.on_position(0.1, x0[0] + 0.005, x0[1] + 0.005)
+        e = est.estimate(0.1)
+        return e.eta[0] - x0[0], e.eta[1] - x0[1]
+
+    dx0, dy0 = after(0.0)
+    dx1, dy1 = after(0.1)
+    assert dx0 == pytest.approx(0.005, abs=5e-4) and dy0 == pytest.approx(0.005, abs=5e-4)
+    assert dx1 < 0.5 * dx0  # surge: the report now weighs at ~1 cm
+    assert dy1 == pytest.approx(dy0, rel=0.05)  # sway: unchanged
+    with pytest.raises(ValueError, match="position_timing"):
+        EstimatorParams(position_timing=-0.1)
