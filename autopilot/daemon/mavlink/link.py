@@ -46,6 +46,7 @@ INPUT_QUEUE = 1024  # datagrams waiting to be parsed (all endpoints)
 MAX_HELD = 64  # signed packets waiting for the replay lease to reach the disk
 WORK_BUDGET = 0.004  # s of parsing per loop iteration before yielding
 PARAMS_PER_TICK = 20
+MAX_IDLE = 0.1  # s: the ticker runs at least this often (failsafes, events, missions) when no stream is due
 STATUSTEXT_HOLDOFF = 1.0  # s between repeats of the same text
 
 
@@ -93,6 +94,7 @@ class Endpoint:
     def set_rate(self, name: str, hz: float) -> None:
         self.rates[name] = hz
         self.next_due.pop(name, None)
+        self.link.poke()
 
     def send(self, msg, addr=None) -> None:
         try:
@@ -151,6 +153,7 @@ class Link:
         self.setpoints = SetpointWatchdog()
         self._inq: collections.deque = collections.deque()
         self._wake: asyncio.Event | None = None
+        self._tick_wait: asyncio.Future | None = None  # the ticker's sleep (poke() ends it)
         self._tasks: list[asyncio.Task] = []
         self._param_queue: collections.deque = collections.deque()
         self._param_req: Request | None = None
@@ -319,6 +322,13 @@ class Link:
     def queue_param_list(self, req: Request, n: int) -> None:
         self._param_queue = collections.deque(i for i in range(n))
         self._param_req = req
+        self.poke()
+
+    def poke(self) -> None:
+        """Run the ticker now (a stream's rate changed, a parameter list was asked for)."""
+        w = self._tick_wait
+        if w is not None and not w.done():
+            w.set_result(None)
 
     def _tlog_write(self, buf) -> None:
         if self._tlog is not None:
@@ -485,15 +495,54 @@ class Link:
 
     # ------------------------------------------------------------------ periodic work
     async def _ticker(self) -> None:
+        """Tick when something is due, not at a fixed rate: the earliest stream due on any
+        endpoint, at most :data:`MAX_IDLE` s apart, every ``tick_period`` while a parameter
+        list or held packets are being worked through (one wakeup covers every stream due)."""
+        loop = asyncio.get_running_loop()
         while True:
             try:
                 self.tick(self.clock())
             except Exception:
                 log.exception("mavlink tick failed")
-            await asyncio.sleep(self.tick_period)
+            fut = self._tick_wait = loop.create_future()
+            timer = loop.call_later(self.next_tick_delay(), _wake_future, fut)
+            try:
+                await fut
+            finally:
+                timer.cancel()
+                self._tick_wait = None
+
+    def next_tick_delay(self) -> float:
+        """s until the ticker has work: the earliest stream due (just after it, so it is due
+        then), else :data:`MAX_IDLE`; ``tick_period`` while parameters or held packets wait."""
+        if self._param_queue or self._held:
+            return self.tick_period
+        mono = time.monotonic()
+        delay = MAX_IDLE
+        for ep in self.endpoints:
+            for name, hz in ep.rates.items():
+                if hz > 0:
+                    due = ep.next_due.get(name)
+                    if due is None:
+                        return 0.0
+                    delay = min(delay, due - mono)
+        return min(max(delay + 0.0005, 0.0), MAX_IDLE)
 
     def tick(self, now: float) -> None:
-        """Streams due, events → STATUSTEXT, failsafes, paced param list, signing persistence."""
+        """Streams due, events → STATUSTEXT, failsafes, paced param list, signing persistence.
+        What it broadcasts goes out at the end, packed into as few datagrams as fit
+        (:meth:`UdpTransport.flush_sends`), and its tlog records are handed over at once."""
+        for ep in self.endpoints:
+            ep.transport.hold_sends()
+        try:
+            self._tick(now)
+        finally:
+            for ep in self.endpoints:
+                ep.transport.flush_sends()
+            if self._tlog is not None:
+                self._tlog.flush()
+
+    def _tick(self, now: float) -> None:
         mono = time.monotonic()
         tel = None
         built: dict[str, list] = {}
@@ -586,3 +635,8 @@ class Link:
             self._release_held()
         finally:
             self._persisting = False
+
+
+def _wake_future(fut: asyncio.Future) -> None:
+    if not fut.done():
+        fut.set_result(None)

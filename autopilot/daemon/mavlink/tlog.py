@@ -1,7 +1,9 @@
 """Telemetry log (.tlog): every packet sent and received, each preceded by its wall-clock time
 as a big-endian uint64 of microseconds since the Unix epoch (what pymavlink's mavlogdump.py and
 MAVExplorer read). Written by a background thread from a bounded queue: the event loop never
-touches the disk, and when the disk falls behind packets are dropped and counted.
+touches the disk, and when the disk falls behind packets are dropped and counted. The packets
+are handed to the thread in batches (:meth:`TlogWriter.flush`, once per link tick, or every
+:data:`BATCH` packets), so it wakes a few times a second, not once per packet.
 
 Rotated like the CSV cycle log (:class:`~autopilot.daemon.rotation.Rotation`): once the file
 reaches ``rotate_bytes`` the next packets go to ``<stem>-001.tlog``, ``<stem>-002.tlog`` …, and
@@ -21,6 +23,8 @@ from autopilot.daemon.rotation import Rotation
 
 log = logging.getLogger(__name__)
 
+BATCH = 256  # packets gathered before they are handed to the writer without waiting for flush()
+
 
 class TlogWriter:
     """Append packets to ``path`` (created with its directory). ``{time}`` in the path becomes
@@ -36,10 +40,14 @@ class TlogWriter:
     ):
         self.path = Path(str(path).replace("{time}", time.strftime("%Y%m%d-%H%M%S")))
         self.rotation = Rotation(self._name, rotate_bytes, keep)
-        self._q: queue.Queue = queue.Queue(maxsize=maxsize)
+        self._q: queue.Queue = queue.Queue()  # batches; bounded by maxsize packets (below)
+        self.maxsize = maxsize
         self.flush_interval = flush_interval
         self.dropped = 0
         self.written = 0
+        self._batch: list[tuple[float, bytes]] = []  # written, not yet handed to the thread
+        self._queued = 0  # packets handed to the thread (counted by the producer)
+        self._taken = 0  # packets the thread took from the queue (counted by the thread)
         self._thread: threading.Thread | None = None
 
     def _name(self, n: int) -> Path:
@@ -58,26 +66,37 @@ class TlogWriter:
         self._thread.start()
 
     def write(self, packet: bytes, t: float | None = None) -> None:
-        """Queue one packet (never blocks)."""
+        """Record one packet (never blocks); it reaches the writer at the next :meth:`flush`."""
         if self._thread is None:
             return
-        try:
-            self._q.put_nowait((time.time() if t is None else t, bytes(packet)))
-        except queue.Full:
-            self.dropped += 1
+        self._batch.append((time.time() if t is None else t, bytes(packet)))
+        if len(self._batch) >= BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand the packets written since the last flush to the writer thread (never blocks;
+        beyond ``maxsize`` packets waiting, the batch is dropped and counted)."""
+        batch, self._batch = self._batch, []
+        if not batch:
+            return
+        if self._queued - self._taken + len(batch) > self.maxsize:
+            self.dropped += len(batch)
+            return
+        self._queued += len(batch)
+        self._q.put_nowait(batch)
 
     def _run(self, f) -> None:
         last_flush = time.monotonic()
         try:
             while True:
                 try:
-                    item = self._q.get(timeout=self.flush_interval)
+                    batch = self._q.get(timeout=self.flush_interval)
                 except queue.Empty:
-                    item = ()
-                if item is None:
+                    batch = ()
+                if batch is None:
                     break
-                if item:
-                    t, pkt = item
+                self._taken += len(batch)
+                for t, pkt in batch:
                     try:
                         f.write(struct.pack(">Q", int(t * 1e6)) + pkt)
                         self.written += 1
@@ -114,6 +133,7 @@ class TlogWriter:
         """Write what is queued, close the file (blocking: run it in an executor)."""
         if self._thread is None:
             return
+        self.flush()
         self._q.put(None)
         self._thread.join(timeout)
         self._thread = None

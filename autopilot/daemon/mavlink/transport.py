@@ -3,6 +3,11 @@
 A transport only moves bytes: it hands every datagram / serial read to ``on_data(endpoint,
 data, addr)`` (which must be cheap: the link queues it) and sends what it is given, dropping
 (and counting) when its buffer is full rather than blocking or growing without bound.
+
+Between :meth:`hold_sends` and :meth:`flush_sends` (one link tick) the packets broadcast are
+gathered and leave together: on UDP as few datagrams as fit in :data:`DATAGRAM_BYTES`, each
+carrying whole MAVLink packets, as ArduPilot and PX4 send them (pymavlink, MAVSDK and
+QGroundControl parse every packet of a datagram); on serial as one write.
 """
 
 from __future__ import annotations
@@ -21,9 +26,44 @@ log = logging.getLogger(__name__)
 
 WRITE_BUFFER_LIMIT = 64 * 1024  # bytes queued in a transport before we drop
 PEER_TIMEOUT = 30.0  # s without valid MAVLink before a udpin peer is forgotten
+DATAGRAM_BYTES = 1200  # largest datagram of gathered packets (under a 1500-byte MTU with headers)
 
 
-class UdpTransport(asyncio.DatagramProtocol):
+class _Gather:
+    """Packets broadcast between ``hold_sends`` and ``flush_sends``, to send together."""
+
+    _held: list[bytes] | None = None
+
+    def send(self, data: bytes, addr=None) -> None:  # pragma: no cover - every transport has its own
+        raise NotImplementedError
+
+    def hold_sends(self) -> None:
+        """Gather broadcasts (``send`` without ``addr``) until :meth:`flush_sends`."""
+        if self._held is None:
+            self._held = []
+
+    def flush_sends(self) -> None:
+        """Send what was gathered and stop gathering."""
+        held, self._held = self._held, None
+        if not held:
+            return
+        if len(held) == 1:
+            self.send(held[0])
+            return
+        chunk: list[bytes] = []
+        size = 0
+        for pkt in held:
+            if chunk and size + len(pkt) > self.max_gather:
+                self.send(b"".join(chunk))
+                chunk, size = [], 0
+            chunk.append(pkt)
+            size += len(pkt)
+        self.send(b"".join(chunk))
+
+    max_gather = DATAGRAM_BYTES
+
+
+class UdpTransport(_Gather, asyncio.DatagramProtocol):
     """``udpin``: bound to ``address``, replies go to the peers that sent valid MAVLink.
     ``udpout``: connected to ``address``, so only its replies are received."""
 
@@ -81,7 +121,11 @@ class UdpTransport(asyncio.DatagramProtocol):
             del self.peers[a]
 
     def send(self, data: bytes, addr=None) -> None:
-        """Send to ``addr``, or to every peer (udpin) / the remote (udpout)."""
+        """Send to ``addr``, or to every peer (udpin) / the remote (udpout); a broadcast is
+        gathered while :meth:`hold_sends` is in effect."""
+        if addr is None and self._held is not None:
+            self._held.append(data)
+            return
         tr = self.transport
         if tr is None:
             return
@@ -107,7 +151,7 @@ class UdpTransport(asyncio.DatagramProtocol):
             self.transport = None
 
 
-class SerialTransport:
+class SerialTransport(_Gather):
     """A serial port or pyserial URL (tether modem). One reader and one writer thread; the
     loop only sees ``call_soon_threadsafe`` hand-offs and a bounded write queue."""
 
@@ -183,7 +227,12 @@ class SerialTransport:
     def expire(self, now: float) -> None:
         pass
 
+    max_gather = 4096  # a byte stream: one write per tick, bounded
+
     def send(self, data: bytes, addr=None) -> None:
+        if self._held is not None:
+            self._held.append(data)
+            return
         try:
             self._wq.put_nowait(data)
         except queue.Full:
