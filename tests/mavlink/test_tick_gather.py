@@ -140,3 +140,37 @@ def test_tlog_drops_and_counts_a_batch_beyond_its_bound(tmp_path):
     w.flush()  # 8 > 5 waiting: refused, never an unbounded queue
     w.close()
     assert w.dropped == 8 and w.written == 0
+
+
+def test_a_udpin_link_nobody_spoke_to_packs_and_logs_no_stream(fake, safety, tmp_path):
+    cfg = udp_config(tlog=str(tmp_path / "c.tlog"))  # udpin on an ephemeral port, no client
+
+    async def main():
+        link = Link(cfg, fake, safety, state_dir=str(tmp_path / "state"), autotick=False)
+        await link.start()
+        try:
+            seq0 = link.endpoints[0].codec.mav.seq
+            link.tick(0.0)
+            return link, link.endpoints[0].codec.mav.seq - seq0
+        finally:
+            await link.aclose()
+
+    link, packed = asyncio.run(main())
+    assert packed == 0
+    assert link._tlog.written == 0 and (tmp_path / "c.tlog").read_bytes() == b""
+
+
+def test_tlog_hands_a_ticks_batch_over_only_every_half_second(tmp_path):
+    w = TlogWriter(tmp_path / "d.tlog")
+    w.start()
+    pkt = M.MAVLink_heartbeat_message(6, 8, 0, 1, 0, 3).pack(M.MAVLink(None))
+    try:
+        w.write(pkt)
+        w.flush(force=False)  # the first hand-over is due at once
+        assert w._q.qsize() + w._taken == 1
+        w.write(pkt)
+        w.flush(force=False)  # a tick later: kept for the next hand-over
+        assert len(w._batch) == 1
+    finally:
+        w.close()
+    assert w.written == 2

@@ -97,6 +97,8 @@ class Endpoint:
         self.link.poke()
 
     def send(self, msg, addr=None) -> None:
+        if addr is None and not self.transport.has_destination:
+            return  # a udpin link no ground station has spoken to yet: nothing to pack or log
         try:
             buf = self.codec.encode(msg)
         except Exception:  # a bug in a builder must not kill the link
@@ -540,7 +542,7 @@ class Link:
             for ep in self.endpoints:
                 ep.transport.flush_sends()
             if self._tlog is not None:
-                self._tlog.flush()
+                self._tlog.flush(force=False)
 
     def _tick(self, now: float) -> None:
         mono = time.monotonic()

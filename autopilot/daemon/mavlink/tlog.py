@@ -2,8 +2,9 @@
 as a big-endian uint64 of microseconds since the Unix epoch (what pymavlink's mavlogdump.py and
 MAVExplorer read). Written by a background thread from a bounded queue: the event loop never
 touches the disk, and when the disk falls behind packets are dropped and counted. The packets
-are handed to the thread in batches (:meth:`TlogWriter.flush`, once per link tick, or every
-:data:`BATCH` packets), so it wakes a few times a second, not once per packet.
+are handed to the thread in batches (:meth:`TlogWriter.flush`, called every link tick, hands
+them over at most every :data:`HAND_OVER` s or :data:`BATCH` packets), so it wakes a few times a
+second, not once per packet.
 
 Rotated like the CSV cycle log (:class:`~autopilot.daemon.rotation.Rotation`): once the file
 reaches ``rotate_bytes`` the next packets go to ``<stem>-001.tlog``, ``<stem>-002.tlog`` …, and
@@ -24,6 +25,7 @@ from autopilot.daemon.rotation import Rotation
 log = logging.getLogger(__name__)
 
 BATCH = 256  # packets gathered before they are handed to the writer without waiting for flush()
+HAND_OVER = 0.5  # s: flush() hands a batch over at most this often (the disk lags by about that)
 
 
 class TlogWriter:
@@ -48,6 +50,7 @@ class TlogWriter:
         self._batch: list[tuple[float, bytes]] = []  # written, not yet handed to the thread
         self._queued = 0  # packets handed to the thread (counted by the producer)
         self._taken = 0  # packets the thread took from the queue (counted by the thread)
+        self._handed = 0.0  # time.monotonic() of the last hand-over
         self._thread: threading.Thread | None = None
 
     def _name(self, n: int) -> Path:
@@ -73,12 +76,17 @@ class TlogWriter:
         if len(self._batch) >= BATCH:
             self.flush()
 
-    def flush(self) -> None:
-        """Hand the packets written since the last flush to the writer thread (never blocks;
-        beyond ``maxsize`` packets waiting, the batch is dropped and counted)."""
-        batch, self._batch = self._batch, []
-        if not batch:
+    def flush(self, force: bool = True) -> None:
+        """Hand the packets written since the last hand-over to the writer thread; unless
+        ``force``, only once :data:`HAND_OVER` s have passed. Never blocks: beyond ``maxsize``
+        packets waiting, the batch is dropped and counted."""
+        if not self._batch:
             return
+        now = time.monotonic()
+        if not force and now - self._handed < HAND_OVER and len(self._batch) < BATCH:
+            return
+        self._handed = now
+        batch, self._batch = self._batch, []
         if self._queued - self._taken + len(batch) > self.maxsize:
             self.dropped += len(batch)
             return

@@ -105,6 +105,11 @@ class UdpTransport(_Gather, asyncio.DatagramProtocol):
         self.transport = None
 
     # link side
+    @property
+    def has_destination(self) -> bool:
+        """A broadcast would reach someone: udpout, or a udpin that has peers."""
+        return self.cfg.kind != "udpin" or bool(self.peers)
+
     def note_peer(self, addr, now: float) -> None:
         """Remember ``addr`` (it sent valid MAVLink) as a destination of telemetry."""
         if self.cfg.kind != "udpin" or addr is None:
@@ -220,6 +225,8 @@ class SerialTransport(_Gather):
             except Exception as exc:
                 self.stats.dropped_out += 1
                 log.debug("%s: write failed: %s", self.cfg.label, exc)
+
+    has_destination = True
 
     def note_peer(self, addr, now: float) -> None:
         pass
