@@ -369,17 +369,29 @@ class SerialTransport(Transport):
         self._watching = True
 
     def hold(self, seconds: float) -> None:
-        if seconds <= 0 or not self._watching or self._closed:
+        if seconds <= 0 or self._held or self._closed or self._fd is None or self._inbox.error is not None:
             return
-        self._unwatch()
+        self._unwatch()  # (a no-op after a hold that ended in a read: the reader is not registered)
         self._held = True
         asyncio.get_running_loop().call_later(seconds, self._rewatch)
 
     def _rewatch(self) -> None:
+        """The hold is over. A stream almost always has data waiting by then: read it at once
+        (one non-blocking read) instead of registering the reader only to be called back
+        straight away; register it only when the port held nothing."""
         self._held = False
-        if not self._closed and not self._watching and self._inbox.error is None:
-            with contextlib.suppress(TransportError):
-                self._watch()
+        if self._closed or self._watching or self._inbox.error is not None:
+            return
+        if self._raw is not None:
+            try:
+                data = os.read(self._raw, READ_CHUNK)
+            except OSError:  # nothing yet (EAGAIN), or a failure the reader will meet and report
+                data = b""
+            if data:  # (empty: a tty with VMIN = 0 has nothing, or a socket's end: the reader sees it)
+                self._inbox.put(data)
+                return  # read() registers the reader again when the inbox runs dry
+        with contextlib.suppress(TransportError):
+            self._watch()
 
     def _unwatch(self) -> None:
         if self._watching:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import select
 
 import pytest
 
@@ -103,6 +104,47 @@ def test_hold_batches_a_stream_into_fewer_reads(pty):
         return held, data
 
     assert run(main()) == (0, b"bbbbb")
+
+
+def test_a_held_stream_is_read_when_the_hold_ends_without_re_registering_the_reader(pty, monkeypatch):
+    """A stream read in batches: each hold ends with one read of what waits, no add/remove_reader
+    pair per batch; a port empty at that moment (a tty with VMIN = 0 reads nothing) is watched
+    again, not taken for the end of the stream."""
+    master, path = pty
+    calls = {"add": 0, "remove": 0}
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        add, remove = loop.add_reader, loop.remove_reader
+
+        def counting_add(*a):
+            calls["add"] += 1
+            return add(*a)
+
+        def counting_remove(*a):
+            calls["remove"] += 1
+            return remove(*a)
+
+        monkeypatch.setattr(loop, "add_reader", counting_add)
+        monkeypatch.setattr(loop, "remove_reader", counting_remove)
+        t = await SerialTransport.open(path)
+        os.write(master, b"first")
+        got = [await t.read(timeout=2.0)]
+        for i in range(10):
+            t.hold(0.02)
+            os.write(master, b"batch%d;" % i)
+            select.select([t._raw], [], [], 2.0)  # at the port before the hold ends (a pty delivers late)
+            got.append(await t.read(timeout=2.0))
+        t.hold(0.01)  # nothing comes during this hold: the port is watched again
+        await asyncio.sleep(0.05)
+        os.write(master, b"late")
+        got.append(await t.read(timeout=2.0))
+        await t.aclose()
+        return got
+
+    got = run(main())
+    assert got == [b"first"] + [b"batch%d;" % i for i in range(10)] + [b"late"]
+    assert calls == {"add": 2, "remove": 2}  # at the start and after the empty hold; not 12 pairs
 
 
 def test_inbox_is_bounded_and_counts_what_it_drops():
