@@ -51,6 +51,32 @@ def switches(pid: int) -> int:
     return total
 
 
+def thread_cpu(pid: int) -> dict[int, tuple[float, float]]:
+    """(user, system) CPU seconds of each of the daemon's threads, by thread id."""
+    out = {}
+    tck = os.sysconf("SC_CLK_TCK")
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            f = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the thread ended
+            continue
+        out[int(task.name)] = (int(f[11]) / tck, int(f[12]) / tck)
+    return out
+
+
+def thread_summary(pid: int, before: dict, after: dict, wall: float) -> str:
+    """The event-loop thread's share (user + system) and the other threads' together."""
+
+    def pct(tids, i):
+        return 100 * sum(after[t][i] - before.get(t, (0.0, 0.0))[i] for t in tids) / wall
+
+    others = [t for t in after if t != pid]
+    return (
+        f"event-loop thread {pct([pid], 0):.2f} % user + {pct([pid], 1):.2f} % system; "
+        f"{len(others)} other threads {pct(others, 0):.2f} % user + {pct(others, 1):.2f} % system"
+    )
+
+
 def cycle_log_summary(log_dir: Path) -> str:
     """compute_ms of the armed cycles from the daemon's cycle log (wall clock: on a shared machine
     it includes time the thread waited for a core; its CPU cost is what bench_loop measures)."""
@@ -133,7 +159,7 @@ def main() -> None:
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
             )
-        c0, s0, w0 = cpu_seconds(pid), switches(pid), time.monotonic()
+        c0, s0, w0, t0 = cpu_seconds(pid), switches(pid), time.monotonic(), thread_cpu(pid)
         rss = []
         end = w0 + a.seconds
         while time.monotonic() < end:
@@ -141,6 +167,7 @@ def main() -> None:
             gcs.pump(1.0)
         wall = time.monotonic() - w0
         cpu = (cpu_seconds(pid) - c0) / wall
+        threads = thread_summary(pid, t0, thread_cpu(pid), wall)
         wakeups = (switches(pid) - s0) / wall
         hb = gcs.heartbeat
         armed = hb is not None and bool(hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -151,6 +178,7 @@ def main() -> None:
             f"load average after: {os.getloadavg()[0]:.2f}"
         )
         gcs.close()
+        print(threads)
         print(cycle_log_summary(out / "log"))
     finally:
         if spy is not None:
