@@ -27,6 +27,7 @@ axis: with the unit's +z pointing up, use ``sign=-1``.
 
 from __future__ import annotations
 
+import binascii
 import math
 import struct
 from dataclasses import dataclass
@@ -46,26 +47,18 @@ DATA_RATES = (1, 5, 10, 25, 50, 100, 250, 500, 750, 1000)
 FRAME_STRUCT = struct.Struct(">4s3f3fBBhI")  # header, gyro xyz, accel xyz, status, seq, temperature, CRC
 
 
-def _crc32_table() -> list[int]:
-    table = []
-    for byte in range(256):
-        c = byte << 24
-        for _ in range(8):
-            c = ((c << 1) ^ 0x04C11DB7) & 0xFFFFFFFF if c & 0x80000000 else (c << 1) & 0xFFFFFFFF
-        table.append(c)
-    return table
-
-
-_CRC32 = _crc32_table()
+_REVERSED_BITS = bytes(int(f"{b:08b}"[::-1], 2) for b in range(256))  # each byte's bits in reverse order
 
 
 def crc32_kvh(data: bytes) -> int:
     """CRC-32/MPEG-2 (poly 0x04C11DB7, init 0xFFFFFFFF, no reflection, xorout 0;
-    check("123456789") = 0x0376E6E7)."""
-    c = 0xFFFFFFFF
-    for b in data:
-        c = ((c << 8) & 0xFFFFFFFF) ^ _CRC32[((c >> 24) ^ b) & 0xFF]
-    return c
+    check("123456789") = 0x0376E6E7).
+
+    Computed by zlib's reflected CRC-32 (the same polynomial, bits in reverse order): the bytes'
+    bits reversed in, the register's bits reversed out and zlib's final xor undone, so each
+    frame costs two C calls instead of a Python loop over its 32 bytes."""
+    reflected = binascii.crc32(bytes(data).translate(_REVERSED_BITS)) ^ 0xFFFFFFFF
+    return int.from_bytes(reflected.to_bytes(4, "little").translate(_REVERSED_BITS), "big")
 
 
 class KvhParser(BufferedParser):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 import struct
 
 import pytest
@@ -27,6 +28,25 @@ PROPERTY = settings(max_examples=60, deadline=None, suppress_health_check=[Healt
 def test_kvh_crc_check_value():
     assert crc32_kvh(b"123456789") == 0x0376E6E7
     assert crc32_kvh(KVH_EXAMPLE[:32]) == 0x7D0B111C
+
+
+def test_kvh_crc_equals_the_bitwise_mpeg2_crc_on_any_bytes():
+    """The zlib-based CRC against the textbook MSB-first shift register, on many lengths."""
+
+    def bitwise(data: bytes) -> int:
+        c = 0xFFFFFFFF
+        for b in data:
+            c ^= b << 24
+            for _ in range(8):
+                c = ((c << 1) ^ 0x04C11DB7) & 0xFFFFFFFF if c & 0x80000000 else (c << 1) & 0xFFFFFFFF
+        return c
+
+    rng = random.Random(7)
+    for n in [0, 1, 2, 3, 4, 31, 32, 33, 100]:
+        for _ in range(20):
+            data = rng.randbytes(n)
+            assert crc32_kvh(data) == bitwise(data)
+            assert crc32_kvh(bytearray(data)) == bitwise(data)
 
 
 def test_kvh_documented_example_rate_mode():
