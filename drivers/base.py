@@ -173,18 +173,12 @@ class LineParser(BufferedParser):
     def _parse(self, t: float) -> list[Sample]:
         out: list[Sample] = []
         buf = self._buf
-        start = 0
-        n = len(buf)
-        i = 0
-        while i < n:
-            c = buf[i]
-            if c == 0x0A or c == 0x0D:
-                line = bytes(buf[start:i])
+        end = max(buf.rfind(b"\n"), buf.rfind(b"\r"))  # the last terminator: lines before it are whole
+        if end >= 0:
+            for line in bytes(buf[:end]).replace(b"\r", b"\n").split(b"\n"):  # C, not a loop per byte
                 if line:
                     self._line(line, t, out)
-                start = i + 1
-            i += 1
-        del buf[:start]
+            del buf[: end + 1]
         if len(buf) > self.max_line:
             self.stats.frames_bad += 1
             self._discard(len(buf))
