@@ -98,7 +98,7 @@ class Endpoint:
         self.link.poke()
 
     def send(self, msg, addr=None) -> None:
-        if addr is None and not self.transport.has_destination:
+        if addr is None and not getattr(self.transport, "has_destination", True):
             return  # a udpin link no ground station has spoken to yet: nothing to pack or log
         try:
             buf = self.codec.encode(msg)
