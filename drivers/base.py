@@ -33,6 +33,8 @@ from drivers.errors import DriverConfigError, DriverError, DriverTimeoutError, T
 from drivers.samples import GyroSample, PositionSample, PressureSample, VelocitySample
 
 if typing.TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
     from drivers.transport import Transport
 
 __all__ = [
@@ -173,18 +175,12 @@ class LineParser(BufferedParser):
     def _parse(self, t: float) -> list[Sample]:
         out: list[Sample] = []
         buf = self._buf
-        start = 0
-        n = len(buf)
-        i = 0
-        while i < n:
-            c = buf[i]
-            if c == 0x0A or c == 0x0D:
-                line = bytes(buf[start:i])
+        end = max(buf.rfind(b"\n"), buf.rfind(b"\r"))  # the last terminator: lines before it are whole
+        if end >= 0:
+            for line in bytes(buf[:end]).replace(b"\r", b"\n").split(b"\n"):  # C, not a loop per byte
                 if line:
                     self._line(line, t, out)
-                start = i + 1
-            i += 1
-        del buf[:start]
+            del buf[: end + 1]
         if len(buf) > self.max_line:
             self.stats.frames_bad += 1
             self._discard(len(buf))
@@ -246,7 +242,7 @@ class DriverOptions:
             raise DriverConfigError(f"max_buffer must be >= 64 bytes, got {self.max_buffer!r}")
 
 
-OptionsT = TypeVar("OptionsT", bound=DriverOptions)
+OptionsT = TypeVar("OptionsT", bound="DataclassInstance")  # an options dataclass (DriverOptions, ThrusterOptions, …)
 
 
 def _check_type(key: str, value: Any, hint: Any) -> Any:
@@ -351,6 +347,12 @@ class DriverStats(ParserStats):
     samples: int = 0
     timeouts: int = 0
     last_error: str = ""
+
+
+def _time_out(fut: asyncio.Future[Any]) -> None:
+    """Fail ``fut`` with TimeoutError unless a response resolved it first."""
+    if not fut.done():
+        fut.set_exception(TimeoutError())
 
 
 class SensorDriver(ABC):
@@ -541,7 +543,7 @@ class SensorDriver(ABC):
         fut: asyncio.Future[Any] = loop.create_future()
         entry = (accept, fut)
         self._waiters.append(entry)
-        timer = loop.call_later(timeout, lambda: fut.done() or fut.set_exception(TimeoutError()))  # no wait_for task
+        timer = loop.call_later(timeout, _time_out, fut)  # no wait_for task
         try:
             await self._write(data)
             return await fut

@@ -284,6 +284,12 @@ class TcpTransport(Transport):
         await asyncio.sleep(0)  # let the loop run connection_lost
 
 
+def _wake(fut: asyncio.Future[None]) -> None:
+    """Resolve ``fut`` unless it is already done (the writable and the timeout callbacks race)."""
+    if not fut.done():
+        fut.set_result(None)
+
+
 def _raw_fd(port: Any) -> int | None:
     """The descriptor to ``os.read``/``os.write`` directly: a POSIX serial port (a tty or pty)
     or pyserial's ``socket://`` (a plain TCP socket). Other handlers with a descriptor (``spy://``
@@ -369,17 +375,29 @@ class SerialTransport(Transport):
         self._watching = True
 
     def hold(self, seconds: float) -> None:
-        if seconds <= 0 or not self._watching or self._closed:
+        if seconds <= 0 or self._held or self._closed or self._fd is None or self._inbox.error is not None:
             return
-        self._unwatch()
+        self._unwatch()  # (a no-op after a hold that ended in a read: the reader is not registered)
         self._held = True
         asyncio.get_running_loop().call_later(seconds, self._rewatch)
 
     def _rewatch(self) -> None:
+        """The hold is over. A stream almost always has data waiting by then: read it at once
+        (one non-blocking read) instead of registering the reader only to be called back
+        straight away; register it only when the port held nothing."""
         self._held = False
-        if not self._closed and not self._watching and self._inbox.error is None:
-            with contextlib.suppress(TransportError):
-                self._watch()
+        if self._closed or self._watching or self._inbox.error is not None:
+            return
+        if self._raw is not None:
+            try:
+                data = os.read(self._raw, READ_CHUNK)
+            except OSError:  # nothing yet (EAGAIN), or a failure the reader will meet and report
+                data = b""
+            if data:  # (empty: a tty with VMIN = 0 has nothing, or a socket's end: the reader sees it)
+                self._inbox.put(data)
+                return  # read() registers the reader again when the inbox runs dry
+        with contextlib.suppress(TransportError):
+            self._watch()
 
     def _unwatch(self) -> None:
         if self._watching:
@@ -473,8 +491,8 @@ class SerialTransport(Transport):
             if left <= 0:
                 raise TransportError(f"serial write timed out after {self.write_timeout} s ({len(view)} bytes left)")
             room: asyncio.Future[None] = loop.create_future()
-            loop.add_writer(self._raw, lambda f=room: f.done() or f.set_result(None))
-            timer = loop.call_later(left, lambda f=room: f.done() or f.set_result(None))
+            loop.add_writer(self._raw, _wake, room)
+            timer = loop.call_later(left, _wake, room)
             try:
                 await room
             finally:
