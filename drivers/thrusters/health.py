@@ -147,7 +147,8 @@ class _Track:
     period: float | None = None  # its report period, s (mean of recent statuses)
     snap: tuple | None = None  # every ESC's count when this one's last status was counted
     follow: str = ""  # the rpm lag verdict of the newest status
-    offs: deque = None  # its newest statuses' residual at the siblings' delays / the threshold
+    # its newest statuses' residual at the siblings' delays / the threshold
+    offs: deque = field(default_factory=lambda: deque(maxlen=FOLLOW_STATUSES))
     health: ThrusterHealth | None = None  # the last one handed out (reused while unchanged)
 
 
@@ -157,10 +158,7 @@ class HealthMonitor:
     def __init__(self, n: int, limits: HealthLimits) -> None:
         self.n = n
         self.limits = limits
-        self._tracks = [
-            _Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096), offs=deque(maxlen=FOLLOW_STATUSES))
-            for _ in range(n)
-        ]
+        self._tracks = [_Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096)) for _ in range(n)]
         self._delta = math.nan  # the rpm lag check's cell, s (L/LAG_STEPS)
         self._lag_reset()
 
