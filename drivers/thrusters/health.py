@@ -35,9 +35,27 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   reflect those commands, whatever their latency up to ``L``) must span at least ``FROZEN_RATIO`` of that; a
   rotor that follows with any lag up to ``rpm_tau_s`` spans about all of it. A rotor that stands
   (below ``FROZEN_MIN/2·max_rpm``: a command chattering inside the ESC's dead band) is not judged.
+- ``rpm lag`` (judged against the siblings): the real command→status delay is estimated from how
+  the OTHER rotors follow their commands. Each status is compared with the band of its own
+  command history at every candidate delay ``d = k·Δ`` (``Δ = L/LAG_STEPS``, ``k < LAG_CELLS``,
+  so delays up to ``LAG_CELLS/LAG_STEPS·L``: a plant running far behind the clock is measured,
+  not assumed), giving an off-band residual per delay, averaged per rotor over its recent
+  statuses. The delays consistent with the healthy siblings (their summed average residual, or
+  their newest statuses' so that a plant falling behind shows at once, within ``LAG_ACCEPT·max_rpm``
+  per sibling of its minimum) are the accepted set; a rotor is bad when
+  its newest status lies off its band at every accepted delay by more than
+  ``max(FOLLOW_MIN·max_rpm, FOLLOW_NOISE·`` the siblings' mean residual there``)``. A stuck
+  rotor fails once its command moves away, at the siblings' delay and without the sped-up
+  clock's floor; a rotor that follows at the siblings' delay has no residual. With fewer than
+  ``FOLLOW_SIBLINGS`` judged siblings it is not judged; siblings whose commands stand accept
+  every delay (then only a rotor off its band at every delay is bad). When the rotors all follow
+  at a delay longer than ``L`` (a plant far behind the clock), the band and frozen checks take
+  that delay as their ``L``: the shortest one their average residual fits (a periodic command
+  fits again a period later).
 
 A thruster fails when it has been bad for ``fault_time_s`` (silence counts at once: its timeout
-or its missing periods are its debounce) and rejoins when it has been good for
+or its missing periods are its debounce; so does the rpm lag check once ``FOLLOW_STATUSES``
+consecutive statuses are off at every delay the siblings accept) and rejoins when it has been good for
 ``rejoin_time_s``. While it is out, "good" is stricter for the rpm (``RECOVER_TOLERANCE`` of
 ``rpm_tolerance``: a rotor stuck at a low speed does not pass for an idle one), and each new
 failure doubles its rejoin time (no flapping).
@@ -46,10 +64,13 @@ failure doubles its rejoin time (no flapping).
 from __future__ import annotations
 
 import math
+import warnings
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 __all__ = ["HealthLimits", "HealthMonitor", "ThrusterHealth"]
 
@@ -60,6 +81,14 @@ RECOVER_TOLERANCE = 0.1  # of rpm_tolerance while out: 133 rpm of 3800 at 0.35 (
 # let a rotor stuck at 292 rpm pass for idle and rejoin, over and over, in a full-stack flight)
 SILENT_PERIODS = 3  # report periods a status may be missing while the siblings report
 SIBLING_QUORUM = 0.5  # fraction of the other ESCs that must prove the reader runs
+LAG_STEPS = 10  # delay cells per latency L (the rpm lag check's resolution, Δ = L/10)
+LAG_CELLS = 40  # delays judged: 0..4·L
+LAG_EMA = 0.1  # weight of a new status in a rotor's residual-per-delay average
+LAG_ACCEPT = 0.02  # of max_rpm per sibling: delays this close to the siblings' best are accepted
+FOLLOW_MIN = 0.08  # of max_rpm: the smallest residual judged (304 rpm of 3800)
+FOLLOW_NOISE = 4.0  # ... and at least this many times the siblings' mean residual
+FOLLOW_SIBLINGS = 3  # judged siblings needed to judge a rotor against them
+FOLLOW_STATUSES = 2  # consecutive statuses off at the siblings' delay: the rpm lag check's debounce
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,6 +146,9 @@ class _Track:
     count: int = 0  # statuses counted (seq steps; 1 per new status without seq)
     period: float | None = None  # its report period, s (mean of recent statuses)
     snap: tuple | None = None  # every ESC's count when this one's last status was counted
+    follow: str = ""  # the rpm lag verdict of the newest status
+    # its newest statuses' residual at the siblings' delays / the threshold
+    offs: deque = field(default_factory=lambda: deque(maxlen=FOLLOW_STATUSES))
     health: ThrusterHealth | None = None  # the last one handed out (reused while unchanged)
 
 
@@ -127,6 +159,8 @@ class HealthMonitor:
         self.n = n
         self.limits = limits
         self._tracks = [_Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096)) for _ in range(n)]
+        self._delta = math.nan  # the rpm lag check's cell, s (L/LAG_STEPS)
+        self._lag_reset()
 
     def update(
         self, now: float, status: Sequence[Any], commands: Sequence[float], min_timeout: float = 0.0
@@ -148,6 +182,10 @@ class HealthMonitor:
         lim = self.limits
         timeout = max(lim.status_timeout_s, min_timeout)
         latency = min(max(lim.status_latency_s, min_timeout), timeout)
+        delta = latency / LAG_STEPS
+        if delta != self._delta:
+            self._delta = delta
+            self._lag_reset()
         tracks = self._tracks
         new = []
         for i, tr in enumerate(tracks):
@@ -157,16 +195,22 @@ class HealthMonitor:
             a = 1.0 if lim.rpm_tau_s <= 0 else 1.0 - math.exp(-dt / lim.rpm_tau_s)
             tr.rpm_command = lim.max_rpm * u
             tr.rpm_expected += (tr.rpm_command - tr.rpm_expected) * a
-            self._remember(now, tr, max(timeout, FROZEN_SPAN_S) + latency)
+            self._remember(now, tr, max(timeout, FROZEN_SPAN_S) + LAG_CELLS * delta)
             if self._count(status[i], tr, timeout):
                 new.append(i)
+        if lim.max_rpm > 0:
+            self._cell(now, delta)
+            if new:
+                self._residual(new, [status[i] for i in new], delta)
         counts = tuple(tr.count for tr in tracks)
         for i in new:
             tracks[i].snap = counts
+        if lim.max_rpm > 0 and new:
+            self._follow(now, new, [status[i] for i in new], timeout, delta)
         out = []
         for i, tr in enumerate(tracks):
             st = status[i]
-            reason = self._judge(now, i, st, tr, timeout, latency, counts)
+            reason = self._judge(now, i, st, tr, timeout, max(latency, self._lag), counts)
             self._debounce(now, tr, reason)
             h = tr.health
             if h is None or h.ok is not tr.ok or h.reason != tr.reason or h.since != tr.since:
@@ -218,6 +262,120 @@ class HealthMonitor:
             if t <= start:
                 break
         return lo, hi
+
+    def _lag_reset(self) -> None:
+        """Forget the rpm lag check's history (a new cell size)."""
+        r, n = LAG_CELLS + 4, self.n
+        self._lag = 0.0  # the shortest delay the rotors follow at, s (0: their commands stand)
+        self._cell_lo = np.full((n, r), np.inf)  # per rotor and time cell of Δ: the band's lo, rpm
+        self._cell_hi = np.full((n, r), -np.inf)  # ... and hi
+        self._cell_num = np.full(r, -1, dtype=np.int64)  # the cell's number (time / Δ)
+        self._cell_last: int | None = None
+        self._cell_prev = (np.zeros(n), np.zeros(n))  # the previous update's band: in force at a new cell's start
+        self._resid = np.full((n, LAG_CELLS), np.nan)  # off-band residual per delay of the newest status, rpm
+        self._resid_avg = np.full((n, LAG_CELLS), np.nan)  # ... averaged over recent statuses
+        self._n_resid = np.zeros(n, dtype=np.int64)  # statuses averaged
+
+    def _cell(self, now: float, delta: float) -> None:
+        """Record this update's bands in the time cell of ``now`` (a new cell starts with the
+        band in force at its start; cells the updates skipped hold it too)."""
+        r = LAG_CELLS + 4
+        c, e = (np.array([getattr(tr, k) for tr in self._tracks]) for k in ("rpm_command", "rpm_expected"))
+        lo, hi = np.minimum(c, e), np.maximum(c, e)
+        n = math.floor(now / delta)
+        last = self._cell_last
+        if last is None or n > last:
+            plo, phi = (lo, hi) if last is None else self._cell_prev
+            for m in range(n if last is None else max(last + 1, n - r + 1), n + 1):
+                self._cell_lo[:, m % r], self._cell_hi[:, m % r], self._cell_num[m % r] = plo, phi, m
+            self._cell_last = last = n
+        k = last % r
+        self._cell_lo[:, k] = np.minimum(self._cell_lo[:, k], lo)
+        self._cell_hi[:, k] = np.maximum(self._cell_hi[:, k], hi)
+        self._cell_prev = (lo, hi)
+
+    def _residual(self, rows: list[int], sts: list, delta: float) -> None:
+        """Off-band residual of the new statuses ``sts`` of rotors ``rows`` at every candidate
+        delay (NaN where no history), and its running average."""
+        r = LAG_CELLS + 4
+        ms = np.array([math.floor(st.t / delta) for st in sts])[:, None] - np.arange(LAG_CELLS)
+        k = ms % r  # a cell holds the band in force at its start and every later one in it
+        rpm = np.array([float(st.rpm) for st in sts])[:, None]
+        ix = np.array(rows)[:, None]
+        off = np.maximum(np.maximum(self._cell_lo[ix, k] - rpm, rpm - self._cell_hi[ix, k]), 0.0)
+        off[self._cell_num[k] != ms] = np.nan
+        avg = self._resid_avg[rows]
+        with np.errstate(invalid="ignore"):
+            avg = np.where(np.isnan(avg), off, np.where(np.isnan(off), avg, avg + LAG_EMA * (off - avg)))
+        self._resid[rows], self._resid_avg[rows] = off, avg
+        self._n_resid[rows] += 1
+
+    def _follow(self, now: float, rows: list[int], sts: list, timeout: float, delta: float) -> None:
+        """The ``rpm lag`` check (module docstring) of the new statuses ``sts`` of rotors ``rows``,
+        each against the other judged rotors (ok, reporting, with enough statuses averaged); and
+        the shortest delay they all follow at (``_lag``)."""
+        lim = self.limits
+        tracks = self._tracks
+        judged = np.array([tr.ok and tr.st_t is not None and now - tr.st_t <= timeout for tr in tracks]) & (
+            self._n_resid >= 5
+        )
+        n_all = int(judged.sum())
+        verdicts = [""] * len(rows)
+        if n_all >= FOLLOW_SIBLINGS:
+            mine_in = judged[rows][:, None]
+            n = (n_all - mine_in[:, 0]).astype(float)
+            tol = (n * LAG_ACCEPT * lim.max_rpm)[:, None]
+            accepted = np.zeros((len(rows), LAG_CELLS), dtype=bool)
+            noise = np.zeros(len(rows))
+            # near the best of the siblings' average residual, or of their newest statuses' (a plant
+            # that falls behind shows there at once)
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: no history yet
+                avg_sum = self._resid_avg[judged].sum(axis=0)
+                self._lag = self._shortest_lag(avg_sum, n_all, delta)
+                for total, own in (
+                    (avg_sum, self._resid_avg[rows]),
+                    (self._resid[judged].sum(axis=0), self._resid[rows]),
+                ):
+                    sib = total[None, :] - np.where(mine_in, own, 0.0)
+                    best = np.nanmin(sib, axis=1)
+                    accepted |= sib <= (best[:, None] + tol)
+                    noise = np.fmax(noise, best / n)
+            mine = np.where(accepted & ~np.isnan(self._resid[rows]), self._resid[rows], np.inf).min(axis=1)
+            ratio = np.where(
+                np.isfinite(mine) & (n >= FOLLOW_SIBLINGS),
+                mine / np.fmax(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise),
+                0.0,
+            )
+            for j, i in enumerate(rows):
+                q = tracks[i].offs
+                q.append(float(ratio[j]))
+                last = list(q)
+                if len(last) < FOLLOW_STATUSES or min(last) <= 1.0:
+                    continue
+                ks = np.flatnonzero(accepted[j])
+                verdicts[j] = (
+                    f"rpm lag: {sts[j].rpm} does not follow the command at the siblings' delay "
+                    f"{ks[0] * delta:.2f}..{ks[-1] * delta:.2f} s (off by {mine[j]:.0f} rpm)"
+                )
+        else:
+            self._lag = 0.0
+            for i in rows:
+                tracks[i].offs.append(0.0)
+        for i, v in zip(rows, verdicts, strict=True):
+            tracks[i].follow = v
+
+    def _shortest_lag(self, total, n: int, delta: float) -> float:
+        """The shortest delay the rotors follow at by their summed average residual ``total`` over
+        ``n`` rotors, s (0 when their commands stand and every delay fits): the band and frozen
+        checks take it when it exceeds L. A periodic command fits again a period later."""
+        if not np.isfinite(total).any():
+            return 0.0
+        tol = n * LAG_ACCEPT * self.limits.max_rpm
+        best = float(np.nanmin(total))
+        if not np.nanmax(total) > best + tol:
+            return 0.0
+        return (int(np.flatnonzero(total <= best + tol)[0]) + 1) * delta
 
     def _frozen(self, now: float, st, tr: _Track, latency: float) -> str:
         """The ``rpm frozen`` check (module docstring); "" when it passes or cannot judge."""
@@ -277,6 +435,8 @@ class HealthMonitor:
             return ""
         # frozen first: its window must see every status (it was fed only after a passing band check)
         frozen = self._frozen(now, st, tr, latency)
+        if tr.follow:  # judged on its statuses already: it fails at once, the others after fault_time
+            return tr.follow
         if frozen:
             return frozen
         lo, hi = self._band(tr, st.t - latency)
@@ -292,7 +452,8 @@ class HealthMonitor:
             tr.good_since = None
             if tr.bad_since is None:
                 tr.bad_since = now
-            if tr.ok and (reason == "silent" or now - tr.bad_since >= lim.fault_time_s):
+            at_once = reason == "silent" or reason.startswith("rpm lag")  # their statuses are their debounce
+            if tr.ok and (at_once or now - tr.bad_since >= lim.fault_time_s):
                 tr.ok, tr.reason, tr.since = False, reason, now
                 tr.failures += 1
             elif not tr.ok:
