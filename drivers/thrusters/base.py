@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
 from drivers.base import parse_options
@@ -157,18 +157,7 @@ class ThrusterOptions:
         _positive("status_latency_s", self.status_latency_s, 0.0, 60.0)
 
     def health_limits(self) -> HealthLimits:
-        return HealthLimits(
-            self.status_timeout_s,
-            self.max_rpm,
-            self.rpm_tau_s,
-            self.rpm_tolerance,
-            self.max_current_A,
-            self.max_temperature_c,
-            self.max_error_rate,
-            self.fault_time_s,
-            self.rejoin_time_s,
-            self.status_latency_s,
-        )
+        return HealthLimits(**{f.name: getattr(self, f.name) for f in fields(HealthLimits)})
 
 
 class Thrusters(ABC):

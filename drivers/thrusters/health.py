@@ -112,18 +112,20 @@ class ThrusterHealth:
 
 @dataclass(frozen=True, slots=True)
 class HealthLimits:
-    """Thresholds of :class:`HealthMonitor` (see the module docstring); s, rpm, A, °C, 1/s."""
+    """Thresholds of :class:`HealthMonitor` (see the module docstring); s, rpm, A, °C, 1/s. No
+    defaults here: the driver's options (:class:`drivers.thrusters.base.ThrusterOptions`'s
+    health fields, documented and validated there) are the one place they are set."""
 
-    status_timeout_s: float = 0.5
-    max_rpm: float = 3800.0
-    rpm_tau_s: float = 0.2
-    rpm_tolerance: float = 0.35
-    max_current_A: float = 40.0
-    max_temperature_c: float = 90.0
-    max_error_rate: float = 5.0
-    fault_time_s: float = 0.2
-    rejoin_time_s: float = 3.0
-    status_latency_s: float = 0.2
+    status_timeout_s: float
+    max_rpm: float
+    rpm_tau_s: float
+    rpm_tolerance: float
+    max_current_A: float
+    max_temperature_c: float
+    max_error_rate: float
+    fault_time_s: float
+    rejoin_time_s: float
+    status_latency_s: float
 
 
 @dataclass(slots=True)

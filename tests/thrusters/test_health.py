@@ -20,6 +20,7 @@ LIM = HealthLimits(
     max_error_rate=5.0,
     fault_time_s=0.2,
     rejoin_time_s=1.0,
+    status_latency_s=0.2,
 )
 
 
