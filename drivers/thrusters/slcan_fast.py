@@ -165,14 +165,7 @@ class FastSlcanBus(slcanBus):
                 break
             if line[:1] != b"T":
                 continue
-            try:
-                dlc = line[9] - 0x30
-                data = bytes.fromhex(line[10 : 10 + 2 * dlc].decode("ascii"))
-                if not 0 <= dlc <= 8 or len(data) != dlc or len(line) != 11 + 2 * dlc:
-                    raise ValueError(line)
-                out.append((int(line[1:9], 16), data))
-            except (ValueError, IndexError, UnicodeDecodeError):
-                out.append(None)
+            out.append(_frame(line, 11))  # the line still ends in its CR
         return out
 
     def _take_lines(self, out: list[tuple[int, bytes] | None], limit: int) -> bool:
@@ -193,14 +186,7 @@ class FastSlcanBus(slcanBus):
                 break
             if line[:1] != b"T":  # the acknowledgements (b"", b"z", b"Z") and any other reply
                 continue
-            try:
-                dlc = line[9] - 0x30
-                data = bytes.fromhex(line[10 : 10 + 2 * dlc].decode("ascii"))
-                if not 0 <= dlc <= 8 or len(data) != dlc or len(line) != 10 + 2 * dlc:
-                    raise ValueError(line)
-                out.append((int(line[1:9], 16), data))
-            except (ValueError, IndexError, UnicodeDecodeError):
-                out.append(None)
+            out.append(_frame(line, 10))  # split off its CR
         return True
 
     def pending(self) -> bool:
@@ -303,3 +289,16 @@ class FastSlcanBus(slcanBus):
         except can.CanError:
             pass
         super().shutdown()
+
+
+def _frame(line: bytes, head: int) -> tuple[int, bytes] | None:
+    """An extended-ID data frame ``Tiiiiiiiildd…`` as (CAN ID, data), or None if malformed; ``head``
+    is the line's length with no data (10, or 11 with its CR still on)."""
+    try:
+        dlc = line[9] - 0x30
+        data = bytes.fromhex(line[10 : 10 + 2 * dlc].decode("ascii"))
+        if not 0 <= dlc <= 8 or len(data) != dlc or len(line) != head + 2 * dlc:
+            raise ValueError(line)
+        return int(line[1:9], 16), data
+    except (ValueError, IndexError, UnicodeDecodeError):
+        return None

@@ -34,24 +34,29 @@ def run(coro):
     return asyncio.run(asyncio.wait_for(coro, 10.0))
 
 
+def _count_readers(monkeypatch, calls: dict) -> None:
+    """Count the running loop's add_reader / remove_reader calls into ``calls``."""
+    loop = asyncio.get_running_loop()
+    add, remove = loop.add_reader, loop.remove_reader
+
+    def counting_add(*a):
+        calls["add"] += 1
+        return add(*a)
+
+    def counting_remove(*a):
+        calls["remove"] += 1
+        return remove(*a)
+
+    monkeypatch.setattr(loop, "add_reader", counting_add)
+    monkeypatch.setattr(loop, "remove_reader", counting_remove)
+
+
 def test_serial_reads_whole_chunks_with_one_reader_for_the_port_life(pty, monkeypatch):
     master, path = pty
     calls = {"add": 0, "remove": 0}
 
     async def main():
-        loop = asyncio.get_running_loop()
-        add, remove = loop.add_reader, loop.remove_reader
-
-        def counting_add(*a):
-            calls["add"] += 1
-            return add(*a)
-
-        def counting_remove(*a):
-            calls["remove"] += 1
-            return remove(*a)
-
-        monkeypatch.setattr(loop, "add_reader", counting_add)
-        monkeypatch.setattr(loop, "remove_reader", counting_remove)
+        _count_readers(monkeypatch, calls)
         t = await SerialTransport.open(path)
         got = []
         for i in range(20):
@@ -114,19 +119,7 @@ def test_a_held_stream_is_read_when_the_hold_ends_without_re_registering_the_rea
     calls = {"add": 0, "remove": 0}
 
     async def main():
-        loop = asyncio.get_running_loop()
-        add, remove = loop.add_reader, loop.remove_reader
-
-        def counting_add(*a):
-            calls["add"] += 1
-            return add(*a)
-
-        def counting_remove(*a):
-            calls["remove"] += 1
-            return remove(*a)
-
-        monkeypatch.setattr(loop, "add_reader", counting_add)
-        monkeypatch.setattr(loop, "remove_reader", counting_remove)
+        _count_readers(monkeypatch, calls)
         t = await SerialTransport.open(path)
         os.write(master, b"first")
         got = [await t.read(timeout=2.0)]
