@@ -15,6 +15,7 @@ import numpy as np
 
 from autopilot.control.allocation import Allocator, cyclops_B
 from autopilot.control.gains import GainSet
+from autopilot.control.probe import NullProbe
 from autopilot.control.reference import SetpointFilter
 from autopilot.control.sampled import validate_sampled
 from autopilot.errors import ConfigError
@@ -41,12 +42,15 @@ class Geometry:
 @dataclass(frozen=True)
 class AllocationConfig:
     """Eqs (31)-(33). ``d_c`` m, ``theta_c_deg`` degrees, ``weights`` the diagonal of W,
-    ``thrust_limit`` N per thruster."""
+    ``thrust_limit`` N per thruster; ``probe_N`` (N, 0 disables) and ``probe_hz`` (Hz) the
+    null-space probe added while armed (:mod:`autopilot.control.probe`)."""
 
     d_c: float = 0.580
     theta_c_deg: float = 115.5
     weights: tuple = (1.0,) * 8
     thrust_limit: float = 50.0
+    probe_N: float = 0.0
+    probe_hz: float = 2.0
 
     def __post_init__(self):
         if len(self.weights) != 8 or not all(w > 0 for w in self.weights):
@@ -55,10 +59,18 @@ class AllocationConfig:
             raise ValueError(f"thrust_limit must be in (0, 1000] N, got {self.thrust_limit}")
         if not self.d_c > 0:
             raise ValueError("d_c must be > 0 m")
+        if not (0 <= self.probe_N <= 0.5 * self.thrust_limit):
+            raise ValueError(f"probe_N must be in [0, thrust_limit/2] N, got {self.probe_N}")
+        if not (0 < self.probe_hz <= 20):
+            raise ValueError(f"probe_hz must be in (0, 20] Hz, got {self.probe_hz}")
 
     def allocator(self) -> Allocator:
         B = cyclops_B(self.d_c, math.radians(self.theta_c_deg))
         return Allocator(B, np.diag(self.weights), self.thrust_limit)
+
+    def probe(self, period: float) -> NullProbe:
+        """The null-space probe on B of eq (33), every thruster active; ``period`` the control period (s)."""
+        return NullProbe(cyclops_B(self.d_c, math.radians(self.theta_c_deg)), self.probe_N, self.probe_hz, period)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,10 @@ e = η_r(t_k) − η_truth(t_k) at the daemon's cycle times, truth interpolated 
 
 Beside it, per phase (the last half, as the error): ``rms_force`` the rms commanded body force
 per axis (N, N·m), ``saturated_fraction`` the fraction of cycles the allocator saturated,
+``rms_thrust`` the rms per-thruster thrust (N): both on the DEMAND, the allocation before the
+null-space probe (:mod:`autopilot.control.probe`; thrust − probe from the cycle log; the plant's
+delivered thrusts for a log without probe columns), with the probe's own rms in ``rms_probe``
+(N; None without probe columns) so a probing flight's thrust is not passed off as the law's,
 ``estimate_error`` rms of the daemon's estimate − truth, ``tracking_error`` rms of estimate −
 reference, ``within_3sigma`` the fraction of cycles with |estimate − truth| ≤ 3σ (the filter's
 own σ), ``delay_s`` the measured delay per sensor (p50, p95; s, measurement → force acting).
@@ -134,6 +138,18 @@ def estimator_columns(cyc: dict, truth: dict, w: np.ndarray) -> dict:
     return out
 
 
+def _probe_split(cyc: dict, w: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """(demand thrusts (cycles, 8), rms of the probe) over the cycles ``w``, N: the cycle log's
+    ``thrust1..8`` minus its ``probe1..8`` (the null-space probe the daemon adds after the
+    allocation); None for a log without the probe columns."""
+    cols = [f"probe{i}" for i in range(1, 9)]
+    if not all(c in cyc for c in cols) or not all(f"thrust{i}" in cyc for i in range(1, 9)):
+        return None
+    p = np.stack([cyc[c][w] for c in cols], axis=1)
+    u = np.stack([cyc[f"thrust{i}"][w] for i in range(1, 9)], axis=1)
+    return u - p, float(np.sqrt(np.nanmean(p**2))) if p.size else 0.0
+
+
 def phase_table(cyc: dict, truth: dict, phases: list[Phase]) -> list[dict]:
     """Per phase: rms and mean error per axis and rms thrust over the last half of the phase."""
     t, e = errors_at_cycles(cyc, truth)
@@ -160,6 +176,9 @@ def phase_table(cyc: dict, truth: dict, phases: list[Phase]) -> list[dict]:
             )
             continue
         thr = np.stack([src[c][wt] for c in thrust_cols], axis=1) if thrust_cols else np.zeros((1, 1))
+        probe = _probe_split(cyc, w)  # issue 9's metrics on the demand, the probe's own rms beside them
+        if probe is not None:
+            thr = probe[0]
         out.append(
             {
                 "controller": ph.controller,
@@ -168,6 +187,7 @@ def phase_table(cyc: dict, truth: dict, phases: list[Phase]) -> list[dict]:
                 "rms_error": {a: float(np.sqrt(np.nanmean(e[w, i] ** 2))) for i, a in enumerate(AXES)},
                 "mean_error": {a: float(np.nanmean(e[w, i])) for i, a in enumerate(AXES)},
                 "rms_thrust": float(np.sqrt(np.nanmean(thr**2))),
+                "rms_probe": None if probe is None else probe[1],
                 "samples": int(np.sum(w)),
                 **estimator_columns(cyc, truth, w),
             }

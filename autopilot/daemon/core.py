@@ -95,6 +95,8 @@ class Autopilot:
         if thrusters is not None:
             self._allocator_all = self._use_curve_limits(self._allocator_all, thrusters.limits())
         self.allocator = self._allocator_all
+        self._probe = cfg.allocation.probe(self.period)  # null-space dither while armed (autopilot.control.probe)
+        self._probe_u = np.zeros(8)  # N: the probe added to the last allocation
         self._F_lost: np.ndarray | None = None  # the force the last allocation could not deliver
         self._F_failed = np.zeros(4)  # N: what the failed thrusters still push (a stuck one, by its rpm)
         self.delays: dict[str, float] = {}
@@ -387,7 +389,10 @@ class Autopilot:
         res = self.allocator.allocate(F - self._F_failed if self.safety.armed else F)
         self._F_lost = res.F_lost
         saturated = bool(res.saturated)
-        u = res.u
+        u, self._probe_u = res.u, np.zeros(8)
+        if self.safety.armed and self._probe.enabled:  # after desaturation, within the limits; B·probe = 0
+            p = self._probe.without(self._failed)
+            u, self._probe_u = p.apply(u, self.cycles, self.allocator.u_max, self.allocator.u_rev)
         if th is not None:
             th.command(u)
         t_act = self.clock() + self._tau_a  # measured: after the command left
@@ -432,6 +437,7 @@ class Autopilot:
                     *est.sigma_eta,
                     *est.sigma_nu,
                     *(self.delays.get(k, math.nan) for k in SENSORS),
+                    *self._probe_u,
                 )
             )
 

@@ -38,6 +38,7 @@ COLUMNS = (
     + [f"sigma_{a}" for a in ("x", "y", "z", "psi")]
     + [f"sigma_{a}" for a in ("u", "v", "w", "r")]
     + ["delay_dvl", "delay_gyro", "delay_pressure"]
+    + [f"probe{i}" for i in range(1, 9)]  # N: the null-space probe inside thrust1..8 (demand = thrust − probe)
 )
 
 RETRY_S = 5.0  # s between attempts to open a new file after the disk failed
