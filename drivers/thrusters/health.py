@@ -89,6 +89,10 @@ FOLLOW_MIN = 0.08  # of max_rpm: the smallest residual judged (304 rpm of 3800)
 FOLLOW_NOISE = 4.0  # ... and at least this many times the siblings' mean residual
 FOLLOW_SIBLINGS = 3  # judged siblings needed to judge a rotor against them
 FOLLOW_STATUSES = 2  # consecutive statuses off at the siblings' delay: the rpm lag check's debounce
+FAST_FROZEN_SPAN_S = 0.25  # s: the frozen check's window at the siblings' delay (no clock floor)
+FAST_FROZEN_STATUSES = 3  # statuses over it, at least
+FAST_FROZEN_MIN = 0.05  # of max_rpm: the command and the slowest accepted rotor must sweep this much
+FAST_FROZEN_TOL = 0.005  # of max_rpm (19 rpm of 3800): the most its rpm may move over that window (frozen)
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,6 +153,7 @@ class _Track:
     period: float | None = None  # its report period, s (mean of recent statuses)
     snap: tuple | None = None  # every ESC's count when this one's last status was counted
     follow: str = ""  # the rpm lag verdict of the newest status
+    sib_delay: float | None = None  # s: the siblings' measured command→status delay (the fast frozen check)
     # its newest statuses' residual at the siblings' delays / the threshold
     offs: deque = field(default_factory=lambda: deque(maxlen=FOLLOW_STATUSES))
     health: ThrusterHealth | None = None  # the last one handed out (reused while unchanged)
@@ -162,6 +167,7 @@ class HealthMonitor:
         self.limits = limits
         self._tracks = [_Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096)) for _ in range(n)]
         self._delta = math.nan  # the rpm lag check's cell, s (L/LAG_STEPS)
+        self._status: Sequence[Any] = [None] * n  # the statuses of the update being judged
         self._lag_reset()
 
     def update(
@@ -209,6 +215,7 @@ class HealthMonitor:
             tracks[i].snap = counts
         if lim.max_rpm > 0 and new:
             self._follow(now, new, [status[i] for i in new], timeout, delta)
+        self._status = status  # the fast frozen check compares a rotor with its siblings' statuses
         out = []
         for i, tr in enumerate(tracks):
             st = status[i]
@@ -350,6 +357,16 @@ class HealthMonitor:
                 0.0,
             )
             for j, i in enumerate(rows):
+                d = self._sibling_delay(accepted[j], n[j], delta)
+                if d is not None:  # their newest statuses must fit it too (a plant falling behind does not)
+                    sib = judged.copy()
+                    sib[i] = False
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore", RuntimeWarning)
+                        fit = np.nanmin(self._resid[sib][:, : round(d / delta)], axis=1)
+                    if not np.nanmean(fit) <= LAG_ACCEPT * lim.max_rpm:
+                        d = None
+                tracks[i].sib_delay = d
                 q = tracks[i].offs
                 q.append(float(ratio[j]))
                 last = list(q)
@@ -364,8 +381,21 @@ class HealthMonitor:
             self._lag = 0.0
             for i in rows:
                 tracks[i].offs.append(0.0)
+                tracks[i].sib_delay = None
         for i, v in zip(rows, verdicts, strict=True):
             tracks[i].follow = v
+
+    @staticmethod
+    def _sibling_delay(accepted: np.ndarray, n: float, delta: float) -> float | None:
+        """The longest delay of the first run of delays the siblings accept, s (the fast frozen
+        check judges commands at least that old); None when they are too few or accept every
+        delay (their commands stand: no delay is measured)."""
+        if n < FOLLOW_SIBLINGS or accepted.all() or not accepted.any():
+            return None
+        k = int(np.flatnonzero(accepted)[0])
+        while k + 1 < len(accepted) and accepted[k + 1]:
+            k += 1
+        return (k + 1) * delta
 
     def _shortest_lag(self, total, n: int, delta: float) -> float:
         """The shortest delay the rotors follow at by their summed average residual ``total`` over
@@ -417,6 +447,69 @@ class HealthMonitor:
             return ""  # it follows; or it stands (the ESC's dead band; a rotor stuck there pushes ~nothing)
         return f"rpm frozen at {st.rpm} while the command swept {e_lo:.0f}..{e_hi:.0f}"
 
+    def _siblings_moving(self, me: int, times: list[float]) -> bool:
+        """Between every two of rotor ``me``'s statuses at ``times`` (s), at least FOLLOW_SIBLINGS
+        other healthy rotors' rpm moved by more than FAST_FROZEN_TOL: a plant or a reader that
+        stands (stale statuses) freezes them all together, a stuck rotor alone."""
+        tol = FAST_FROZEN_TOL * self.limits.max_rpm
+        moved = [0] * (len(times) - 1)
+        for j, tr in enumerate(self._tracks):
+            st = self._status[j]
+            if j == me or st is None or not tr.ok:
+                continue
+            pts = [x for x in tr.rpms if x[0] != st.t]
+            pts.append((st.t, st.rpm))
+            at = []
+            for t in times:  # its rpm as of each of my statuses (its newest status not after it)
+                v = None
+                for ts, r in pts:
+                    if ts > t:
+                        break
+                    v = r
+                at.append(v)
+            for k in range(len(moved)):
+                a, b = at[k], at[k + 1]
+                if a is not None and b is not None and abs(b - a) > tol:
+                    moved[k] += 1
+        return all(m >= FOLLOW_SIBLINGS for m in moved)
+
+    def _frozen_fast(self, i: int, st, tr: _Track, d: float) -> str:
+        """The fast frozen check (module docstring) at the siblings' delay ``d`` (s); "" when it
+        passes or cannot judge. Needs the statuses recorded by :meth:`_frozen` first."""
+        lim = self.limits
+        q = [x for x in tr.rpms if x[0] >= st.t - d - FAST_FROZEN_SPAN_S]
+        if len(q) < FAST_FROZEN_STATUSES:
+            return ""
+        t0, t1 = q[0][0], st.t - d
+        # a band entry holds the command sent at the previous update (the entry before it): the
+        # commands sent over [t0, t1], which the oldest status cannot show yet and the newest must
+        # (a rotor still on its way to an older one at t0 may pass the same speed twice), and the
+        # slowest accepted rotor's expected speed from the one in force at t0 on
+        c_lo = e_lo = math.inf
+        c_hi = e_hi = -math.inf
+        band = tr.band
+        for k in range(len(band) - 1, 0, -1):
+            sent = band[k - 1][0]
+            if sent > t1:
+                continue
+            _, _, _, c, e = band[k]
+            e_lo, e_hi = min(e_lo, e), max(e_hi, e)
+            if sent < t0:  # sent at t0 (after the update that received that status) it cannot show yet
+                break
+            c_lo, c_hi = min(c_lo, c), max(c_hi, c)
+        sweep = min(c_hi - c_lo, e_hi - e_lo)
+        if not sweep >= FAST_FROZEN_MIN * lim.max_rpm:
+            return ""
+        r = [v for _, v in q]
+        span = max(r) - min(r)
+        if span >= FROZEN_RATIO * sweep or span > FAST_FROZEN_TOL * lim.max_rpm:
+            return ""
+        if max(abs(v) for v in r) < 0.5 * FROZEN_MIN * lim.max_rpm:
+            return ""  # it stands (the ESC's dead band)
+        if not self._siblings_moving(i, [t for t, _ in q]):
+            return ""  # they all stand: the plant or the reader, not this rotor
+        return f"frozen at {st.rpm} while the command swept {c_lo:.0f}..{c_hi:.0f}"
+
     def _judge(self, now: float, i: int, st, tr: _Track, timeout: float, latency: float, counts: tuple) -> str:
         lim = self.limits
         if st is None or now - st.t > timeout or self._sibling_silent(now, i, st, tr, counts):
@@ -439,6 +532,11 @@ class HealthMonitor:
         frozen = self._frozen(now, st, tr, latency)
         if tr.follow:  # judged on its statuses already: it fails at once, the others after fault_time
             return tr.follow
+        d = tr.sib_delay
+        if d is not None and d + FAST_FROZEN_SPAN_S <= latency + FROZEN_SPAN_S:
+            fast = self._frozen_fast(i, st, tr, d)
+            if fast:  # its window of statuses is its debounce, as the rpm lag check's
+                return f"rpm lag: {fast} at the siblings' delay {d:.2f} s"
         if frozen:
             return frozen
         lo, hi = self._band(tr, st.t - latency)

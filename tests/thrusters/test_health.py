@@ -456,3 +456,62 @@ def test_one_status_off_at_the_siblings_delay_is_no_failure(min_timeout):
 
     for t, h in _fly(Glitch([0.1] * 8, lambda t: 0.1), _sweep, 8.0, min_timeout):
         assert all(x.ok for x in h), (t, h)
+
+
+def _probed(level_N: float, amplitude_N: float):
+    """Commands (normalised, 8) of a steady demand of ``level_N`` on every thruster plus the
+    null-space probe (autopilot.control.probe) of ``amplitude_N`` at 2.5 Hz, through the curve."""
+    from autopilot.control.allocation import cyclops_B
+    from autopilot.control.probe import NullProbe
+    from drivers.thrusters.curve import ThrustCurve
+
+    curve = ThrustCurve(max_forward_N=50.0, max_reverse_N=50.0)
+    probe = NullProbe(cyclops_B(0.58, math.radians(115.5)), amplitude_N, 2.5, 0.1)
+
+    def commands(t):
+        u = [level_N] * 8
+        if probe.enabled:
+            u = probe.apply(u, round(t * 10), 50.0, 50.0)[0].tolist()
+        return [float(curve.command(x)) for x in u]
+
+    return commands
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+def test_a_rotor_stuck_under_a_steady_demand_is_caught_only_with_the_probe(min_timeout):
+    """The demand stands (station keeping in calm water): a rotor stuck at 2 s delivers what it
+    is commanded and nothing on the bus differs, so without excitation it is never caught. With
+    the null-space probe every rotor's command swings, the siblings follow and show their
+    delay, and the stuck one is caught ("rpm lag: frozen") within one probe period (0.4 s) plus
+    the status lag, whatever the clock's floor."""
+    for amplitude, caught in ((0.0, False), (5.0, True)):
+        plant = _Plant([0.1] * 8, lambda t: 0.1, stuck=(0, 2.0))
+        failed_at = None
+        for t, h in _fly(plant, _probed(20.0, amplitude), 6.0, min_timeout):
+            assert all(x.ok for x in h[1:]), (amplitude, t, h)
+            if failed_at is None and not h[0].ok:
+                failed_at, reason = t, h[0].reason
+        if caught:
+            assert failed_at is not None and failed_at <= 2.0 + 0.4 + 0.1 + 1e-9, failed_at
+            assert reason.startswith("rpm lag"), reason
+        else:
+            assert failed_at is None, (failed_at, reason)
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+@pytest.mark.parametrize("seed", range(3))
+def test_healthy_rotors_under_the_probe_with_jittering_delivery_are_never_judged_off(seed, min_timeout):
+    """The probe's square wave on every rotor, statuses of 0-3 cycles ago at random (a loaded
+    host: stale statuses repeat the same rpm on all of them), spin-ups up to rpm_tau_s: no rotor
+    is judged frozen."""
+    import random
+
+    rng = random.Random(seed)
+    plant = _Plant([rng.uniform(0.02, LIM.rpm_tau_s) for _ in range(8)], lambda t: rng.choice((0.0, 0.1, 0.2, 0.3)))
+    probed = _probed(10.0, 5.0)
+
+    def commands(t):
+        return [a + 0.5 * b for a, b in zip(probed(t), _sweep(t), strict=True)]
+
+    for t, h in _fly(plant, commands, 20.0, min_timeout):
+        assert all(x.ok for x in h), (t, h)
