@@ -356,15 +356,15 @@ class HealthMonitor:
                 mine / np.fmax(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise),
                 0.0,
             )
+            # per rotor, its newest status's best residual at delays up to each cell (NaN: no history)
+            best_upto = np.minimum.accumulate(np.nan_to_num(self._resid, nan=np.inf), axis=1)
             for j, i in enumerate(rows):
                 d = self._sibling_delay(accepted[j], n[j], delta)
                 if d is not None:  # their newest statuses must fit it too (a plant falling behind does not)
-                    sib = judged.copy()
+                    fit = best_upto[:, round(d / delta) - 1]
+                    sib = judged & np.isfinite(fit)
                     sib[i] = False
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore", RuntimeWarning)
-                        fit = np.nanmin(self._resid[sib][:, : round(d / delta)], axis=1)
-                    if not np.nanmean(fit) <= LAG_ACCEPT * lim.max_rpm:
+                    if not (sib.any() and fit[sib].mean() <= LAG_ACCEPT * lim.max_rpm):
                         d = None
                 tracks[i].sib_delay = d
                 q = tracks[i].offs
@@ -477,10 +477,20 @@ class HealthMonitor:
         """The fast frozen check (module docstring) at the siblings' delay ``d`` (s); "" when it
         passes or cannot judge. Needs the statuses recorded by :meth:`_frozen` first."""
         lim = self.limits
-        q = [x for x in tr.rpms if x[0] >= st.t - d - FAST_FROZEN_SPAN_S]
-        if len(q) < FAST_FROZEN_STATUSES:
+        tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - d - FAST_FROZEN_SPAN_S
+        times: list[float] = []
+        r_lo = r_hi = float(st.rpm)
+        for t, v in reversed(tr.rpms):  # newest first; a healthy rotor moves: out after a status or two
+            if t < cut:
+                break
+            r_lo, r_hi = min(r_lo, v), max(r_hi, v)
+            if r_hi - r_lo > tol:
+                return ""
+            times.append(t)
+        if len(times) < FAST_FROZEN_STATUSES:
             return ""
-        t0, t1 = q[0][0], st.t - d
+        times.reverse()
+        t0, t1 = times[0], st.t - d
         # a band entry holds the command sent at the previous update (the entry before it): the
         # commands sent over [t0, t1], which the oldest status cannot show yet and the newest must
         # (a rotor still on its way to an older one at t0 may pass the same speed twice), and the
@@ -500,13 +510,11 @@ class HealthMonitor:
         sweep = min(c_hi - c_lo, e_hi - e_lo)
         if not sweep >= FAST_FROZEN_MIN * lim.max_rpm:
             return ""
-        r = [v for _, v in q]
-        span = max(r) - min(r)
-        if span >= FROZEN_RATIO * sweep or span > FAST_FROZEN_TOL * lim.max_rpm:
+        if r_hi - r_lo >= FROZEN_RATIO * sweep:
             return ""
-        if max(abs(v) for v in r) < 0.5 * FROZEN_MIN * lim.max_rpm:
+        if max(abs(r_lo), abs(r_hi)) < 0.5 * FROZEN_MIN * lim.max_rpm:
             return ""  # it stands (the ESC's dead band)
-        if not self._siblings_moving(i, [t for t, _ in q]):
+        if not self._siblings_moving(i, times):
             return ""  # they all stand: the plant or the reader, not this rotor
         return f"frozen at {st.rpm} while the command swept {c_lo:.0f}..{c_hi:.0f}"
 
