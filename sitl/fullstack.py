@@ -697,6 +697,8 @@ def main(args) -> int:
         "plant_lag_max_real_s": max(r["plant"].get("lag_max_real_s", 0.0) for r in runs),
         "can": runs[0]["ready"].get("can", ""),
         "phases": rows,
+        "phases_thrust": "rms_thrust and saturated_fraction are the demand's (the allocation before the null-space "
+        "probe, allocation.probe_N); rms_probe is the probe's own rms (N)",
         "spurious_failsafes": [f for r in runs for f in r["spurious_failsafes"]],
         "aborted_spurious_failsafes": [f for r in reductions for f in r.get("spurious_failsafes", [])],
         "overruns": sum(r["overruns"] for r in runs),

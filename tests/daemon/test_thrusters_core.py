@@ -173,3 +173,28 @@ def test_a_stuck_thruster_is_cancelled_by_the_others_in_the_cycle_it_is_taken_ou
     ap.tick()
     assert not ap.snapshot().armed
     np.testing.assert_array_equal(world.thrusters.commands[-1], np.zeros(8))
+
+
+def test_the_null_space_probe_runs_only_while_armed_and_moves_no_body_force(vehicle):
+    from dataclasses import replace
+
+    v = replace(vehicle, allocation=replace(vehicle.allocation, probe_N=3.0, probe_hz=2.5))
+    ap, world = make(v)
+    assert not np.any(ap._probe_u) and not np.any(world.thrusters.commands[-1])  # disarmed: zero thrust
+    hold_station(ap, world, settle=50)
+    B = ap.allocator.B
+    flips = set()
+    for _ in range(8):
+        ap.tick()
+        u = np.asarray(world.thrusters.commands[-1], float)
+        p = ap._probe_u
+        assert np.max(np.abs(p)) > 0.0
+        flips.add(float(np.sign(p[0])))
+        np.testing.assert_allclose(B @ u, B @ (u - p), atol=1e-9)  # the body force is the demand's
+    assert flips == {-1.0, 1.0}
+    world.thrusters.dead = {0}
+    for _ in range(30):
+        ap.tick()
+    assert 1 in ap.snapshot().extra["thrusters_failed"]
+    assert ap._probe_u[0] == 0.0 == ap._probe_u[1]  # the surge pair has no null space left
+    assert np.any(ap._probe_u[2:])
