@@ -59,8 +59,9 @@ allocation:               # eqs (31)-(33)
   weights: [1, 1, 1, 1, 1, 1, 1, 1]   # W = I (Section 3.3)
   thrust_limit: 50.0      # N per thruster (Section 4)
   # Null-space probe (autopilot.control.probe): a square-wave dither along null(B), 0 disables.
-  # Off: measured on fault-thruster-stuck at 10x it did not speed up stuck detection (the ISMC
-  # command already moves each cycle; see docs/thruster-probe.md).
+  # Off: on fault-thruster-stuck at 10x, 5 N detected in 0.38-0.68 s (6 flights), without it
+  # 0.44-0.64 s (4), no truth-error harm in tank-step; it costs 5 N rms on every thruster
+  # (docs/thruster-probe.md).
   probe_N: 0.0            # N per null direction
   probe_hz: 2.5           # Hz (a half-period of 2 control samples at 0.1 s)
 
