@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,16 @@ from autopilot.control.sampled import validate_sampled
 from autopilot.errors import ConfigError
 from autopilot.model.params import VehicleParams
 from autopilot.schema import build
-from autopilot.settings import DaemonConfig
+from autopilot.settings import Action, DaemonConfig
+
+
+class DelayGuard(StrEnum):
+    """What the daemon does when the gains in use fail the sampled-loop check at the measured
+    delay: ``widen`` the sliding-mode laws' boundary layer Ω (:mod:`autopilot.daemon.delay`),
+    or only ``warn``."""
+
+    WIDEN = "widen"
+    WARN = "warn"
 
 
 @dataclass(frozen=True)
@@ -67,7 +77,13 @@ class ControlConfig:
     ``rho_max`` the required spectral-radius margin; ``bumpless_tau`` s; ``predictor``: the law
     acts on the state predicted to the instant its force acts (:mod:`autopilot.estimation`), and
     the check is the predictor's loop; ``thruster_tau_s`` s, the thrusters' first-order spin-up
-    time constant the check models (0: instantaneous thrust)."""
+    time constant the check models (0: instantaneous thrust).
+
+    The delay guard (:mod:`autopilot.daemon.delay`): ``delay_guard`` widen | warn; ``omega_max``
+    the widest Ω per axis it may fly (m/s, m/s, m/s, rad/s); ``predictor_trust_s`` s, the delay
+    the predictor is trusted to compensate (beyond it the guard counts the excess as
+    uncompensated, :func:`autopilot.control.widen.guard_delay`); ``delay_beyond`` the failsafe
+    action when no Ω up to ``omega_max`` passes (``warn``: fly the widest Ω and say so)."""
 
     period: float = 0.1
     delay_samples: int = 1
@@ -76,6 +92,10 @@ class ControlConfig:
     gains: GainSet = field(default_factory=GainSet)
     predictor: bool = False
     thruster_tau_s: float = 0.0
+    delay_guard: DelayGuard = DelayGuard.WIDEN
+    omega_max: tuple = (10.0, 10.0, 10.0, 2.0)
+    predictor_trust_s: float = 0.3
+    delay_beyond: Action = Action.WARN
 
     def __post_init__(self):
         if not (0.001 <= self.period <= 1.0):
@@ -88,6 +108,17 @@ class ControlConfig:
             raise ValueError(f"bumpless_tau must be in [0, 30] s, got {self.bumpless_tau}")
         if not (0 <= self.thruster_tau_s <= 2.0):
             raise ValueError(f"thruster_tau_s must be in [0, 2] s, got {self.thruster_tau_s}")
+        try:
+            object.__setattr__(self, "omega_max", tuple(float(w) for w in self.omega_max))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"omega_max must be 4 numbers, got {self.omega_max!r}") from exc
+        if len(self.omega_max) != 4 or not all(math.isfinite(w) and w > 0 for w in self.omega_max):
+            raise ValueError(f"omega_max must be 4 numbers > 0 (surge, sway, heave, yaw), got {self.omega_max}")
+        for law in (self.gains.smc, self.gains.ismc):
+            if any(w < o for w, o in zip(self.omega_max, law.omega, strict=True)):
+                raise ValueError(f"omega_max {self.omega_max} is below {law.NAME}.omega {law.omega}")
+        if not (0.0 <= self.predictor_trust_s <= 1.0):
+            raise ValueError(f"predictor_trust_s must be in [0, 1] s, got {self.predictor_trust_s}")
 
     def validate_gains(self, gains: GainSet | None = None) -> dict:
         """Sampled-loop check of ``gains`` (default: the configured ones); raises GainError."""

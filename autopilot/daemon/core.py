@@ -333,7 +333,9 @@ class Autopilot:
         self._last_t = now
         if self._pending_gains is not None:  # a parameter change, applied at a cycle boundary
             self.gains, self._pending_gains = self._pending_gains, None
-            self.bank_state = self.bank.retune(self.bank_state, self.gains)
+        flown = self.delay.flown(self.gains)  # the delay guard's widened Ω, or the gains themselves
+        if flown is not self.bank.gains:
+            self.bank_state = self.bank.retune(self.bank_state, flown)
         th = self.thrusters
         if th is not None:
             th.poll()
@@ -396,6 +398,9 @@ class Autopilot:
         fresh_delays = {k: v for k, v in self.delays.items() if fresh.get(k)}  # a stale sensor is a failsafe
         for ev in self.delay.update(fresh_delays, self.gains, self.safety.armed):
             self.event(Severity.WARNING, ev)
+        why = f"measured delay {self.delay.measured_s:.2f} s: no boundary layer up to omega_max is stable"
+        beyond = self.delay.beyond and self.safety.armed  # the configured action (default: warn, fly the widest)
+        self.safety.set(now, "delay_beyond", beyond, self.cfg.control.delay_beyond, why)
         self._record(now, est, eta_r, s, F, u, saturated, fresh)
 
     def _zero_thrust(self) -> None:
@@ -432,6 +437,8 @@ class Autopilot:
                     *est.sigma_eta,
                     *est.sigma_nu,
                     *(self.delays.get(k, math.nan) for k in SENSORS),
+                    int(self.delay.widened),
+                    *self.bank.gains.ismc.omega,
                 )
             )
 
@@ -504,6 +511,7 @@ class Autopilot:
                 "thrusters_failed": tuple(i + 1 for i in self._failed),
                 "dofs_lost": self.allocator.lost_dofs(),
                 "mission": self.mission.status(),
+                "delay_guard": {"widened": self.delay.widened, "widenings": self.delay.widenings},
             },
         )
 

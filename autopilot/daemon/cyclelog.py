@@ -11,7 +11,8 @@ which the tlog shares). Files open in pandas and spreadsheets.
 850, not its remainder modulo the period); ``missed`` the deadlines that stall skipped (0 when on
 time); ``overruns`` the running total of skipped deadlines. ``sigma_*`` the estimate's 1σ (m,
 rad, m/s, rad/s); ``delay_*`` per sensor, s from its newest measurement to the instant the
-cycle's force acts (the measured delay).
+cycle's force acts (the measured delay). ``widened`` 1 while the delay guard flies a widened
+boundary layer, ``omega_*`` the ISMC law's Ω in use per axis (m/s, rad/s; SMC's is widened alike).
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ COLUMNS = (
     + [f"sigma_{a}" for a in ("x", "y", "z", "psi")]
     + [f"sigma_{a}" for a in ("u", "v", "w", "r")]
     + ["delay_dvl", "delay_gyro", "delay_pressure"]
+    + ["widened"]
+    + [f"omega_{a}" for a in ("u", "v", "w", "r")]
 )
 
 RETRY_S = 5.0  # s between attempts to open a new file after the disk failed

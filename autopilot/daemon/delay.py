@@ -8,6 +8,19 @@ the actuation delay included). The monitor keeps a window of them and, every
 With ``control.predictor`` the check is the predictor's loop (``predicted=True``). A gain set
 that passes at the configured ``delay_samples`` but not at the measured delay is a pre-arm
 failure (:meth:`error`) and, while armed, a warning: never flown silently.
+
+The delay guard (``control.delay_guard: widen``). At each check the monitor also asks which
+boundary layer Ω per axis the sliding-mode laws need at the measured delay
+(:func:`autopilot.control.widen.widened_omegas`, at :func:`~autopilot.control.widen.guard_delay`,
+cached by the delay rounded up to ``GUARD_RESOLUTION`` samples). When the configured Ω fail
+there, :meth:`flown` gives the gains with Ω widened (never narrowed while late) and the daemon
+retunes the bank bumplessly; each change is one warning naming the axes, the old and new Ω
+and the delay. When the configured gains pass with ``RESTORE_MARGIN`` samples of delay to
+spare for ``RESTORE_S`` s, the configured gains return (bumplessly, one notice). When no Ω up
+to ``control.omega_max`` passes on some axis, :attr:`beyond` is set: the daemon flies the
+widest Ω and raises the ``delay_beyond`` failsafe with the configured action (default warn).
+PD+NC has no boundary layer: the guard leaves it as it is; the pre-arm check and the warning
+above still cover it.
 """
 
 from __future__ import annotations
@@ -15,13 +28,18 @@ from __future__ import annotations
 import math
 from collections import deque
 
+from autopilot.control.gains import AXES
 from autopilot.control.sampled import validate_sampled
+from autopilot.control.widen import LAWS, guard_delay, widened_omegas, with_omegas
 from autopilot.errors import ConfigError
 
 WINDOW = 100  # cycles of delay kept per sensor (10 s at 10 Hz)
 CHECK_EVERY = 10  # cycles between checks (eigenvalues: not every cycle)
 RESOLUTION = 0.1  # samples: the measured delay is rounded up to this before the (cached) check
 MAX_SAMPLES = 10.0  # the longest delay the check models (control.delay_samples' bound)
+GUARD_RESOLUTION = 0.25  # samples: the guard's delay is rounded up to this (≤ 41 cached Ω searches)
+RESTORE_MARGIN = 0.5  # samples of delay the configured gains must have to spare before they return
+RESTORE_S = 5.0  # s (the vehicle's clock) of passing with that margin before they return
 
 
 class DelayMonitor:
@@ -36,6 +54,17 @@ class DelayMonitor:
         self._cache: dict[tuple, str] = {}
         self._key: float | None = None
         self._warned: set = set()
+        # the delay guard
+        self.widen = str(control.delay_guard) == "widen"
+        self.omega_max = tuple(control.omega_max)
+        self.base = float(control.delay_samples)
+        self.trust = float(control.predictor_trust_s) / self.T
+        self.omegas: dict[str, tuple] | None = None  # the Ω flown while widened (None: configured)
+        self.beyond = False  # some axis fails at every Ω up to omega_max
+        self.widenings = 0  # times the guard widened Ω (a counter for the GCS)
+        self._calm = 0  # consecutive checks the configured gains passed with margin
+        self._guard_cache: dict[tuple, tuple] = {}
+        self._flown: tuple | None = None  # (configured gains, omegas, the widened GainSet)
 
     def update(self, delays: dict[str, float], gains, armed: bool) -> list[str]:
         """Add one cycle's delays (s per sensor; nan = none yet); returns warnings to raise."""
@@ -46,11 +75,69 @@ class DelayMonitor:
         if self._n % CHECK_EVERY:
             return []
         self._recheck()
-        err = self.error(gains)
-        if armed and err and (gains, self._key) not in self._warned:
-            self._warned.add((gains, self._key))
-            return [f"flying gains that fail the sampled-loop check at the measured delay: {err}"]
-        return []
+        out = self._guard(gains) if self.widen else []
+        flying = self.flown(gains)  # widened, the guard's Ω are what is flown (PD+NC is never widened)
+        err = self.error(flying)
+        if armed and err and (flying, self._key) not in self._warned:
+            self._warned.add((flying, self._key))
+            out.append(f"flying gains that fail the sampled-loop check at the measured delay: {err}")
+        return out
+
+    def flown(self, gains):
+        """The gains to fly: ``gains`` itself, or (widened) the same object while Ω stays."""
+        if self.omegas is None:
+            return gains
+        if self._flown is None or self._flown[0] is not gains or self._flown[1] is not self.omegas:
+            self._flown = (gains, self.omegas, with_omegas(gains, self.omegas))
+        return self._flown[2]
+
+    @property
+    def widened(self) -> bool:
+        return self.omegas is not None
+
+    def _needed(self, gains, d: float) -> tuple[dict[str, tuple], tuple[bool, ...]]:
+        """Ω per law and axis the guard needs at ``d`` samples, rounded up (cached)."""
+        key = (gains, math.ceil(d / GUARD_RESOLUTION - 1e-9) * GUARD_RESOLUTION)
+        if key not in self._guard_cache:
+            if len(self._guard_cache) > 256:
+                self._guard_cache.clear()
+            self._guard_cache[key] = widened_omegas(gains, self.T, key[1], self.rho_max, self.omega_max, self.tau_s)
+        return self._guard_cache[key]
+
+    def _guard(self, gains) -> list[str]:
+        if self._key is None:
+            return []
+        d_meas = min(self.measured_s / self.T, MAX_SAMPLES)
+        d = guard_delay(d_meas, predicted=self.predicted, trust=self.trust, base=self.base)
+        need, beyond = self._needed(gains, d)
+        configured = {name: getattr(gains, name).omega for name in LAWS}
+        self.beyond = any(beyond)
+        dtxt = f"{self.measured_s * 1e3:.0f} ms ({d:.1f} samples checked)"
+        if need != configured:
+            self._calm = 0
+            cur = self.omegas or configured
+            new = {name: tuple(max(a, b) for a, b in zip(cur[name], need[name], strict=True)) for name in LAWS}
+            if new == cur:
+                return []
+            self.omegas = new
+            self.widenings += 1
+            parts = [  # per axis: old → new Ω, SMC/ISMC (the STATUSTEXT is cut at 200 characters)
+                f"{AXES[i]} {cur['smc'][i]:.2g}/{cur['ismc'][i]:.2g}→{new['smc'][i]:.2g}/{new['ismc'][i]:.2g}"
+                for i in range(4)
+                if new["smc"][i] != cur["smc"][i] or new["ismc"][i] != cur["ismc"][i]
+            ]
+            tail = "; none stable up to omega_max on " + ",".join(AXES[i] for i in range(4) if beyond[i])
+            msg = f"delay guard: Ω widened (SMC/ISMC), delay {dtxt}: {', '.join(parts)}"
+            return [msg + (tail if self.beyond else "")]
+        if self.omegas is None:
+            return []
+        d_calm = guard_delay(d_meas + RESTORE_MARGIN, predicted=self.predicted, trust=self.trust, base=self.base)
+        calm, _ = self._needed(gains, d_calm)
+        self._calm = self._calm + 1 if calm == configured else 0
+        if self._calm * CHECK_EVERY * self.T < RESTORE_S - 1e-9:
+            return []
+        self.omegas, self._calm = None, 0
+        return [f"delay guard: configured Ω restored, delay {dtxt}"]
 
     def percentiles(self) -> dict[str, tuple[float, float]]:
         """(p50, p95) s per sensor over the window."""

@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from autopilot.config import DelayGuard
 from autopilot.control.modes import Mode
 from autopilot.daemon.api import Setpoint
 from autopilot.daemon.clock import ManualClock
@@ -71,7 +72,7 @@ def test_delay_monitor_refuses_gains_unstable_at_the_measured_delay(vehicle):
 
 def test_delay_monitor_warns_once_while_armed(vehicle):
     gains = vehicle.control.gains
-    m = DelayMonitor(replace(vehicle.control, predictor=False))
+    m = DelayMonitor(replace(vehicle.control, predictor=False, delay_guard=DelayGuard.WARN))
     warnings = [w for _ in range(5 * CHECK_EVERY) for w in m.update({"dvl": 0.2}, gains, armed=True)]
     assert len(warnings) == 1 and "measured delay" in warnings[0]
 
