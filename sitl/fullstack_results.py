@@ -11,6 +11,9 @@ per axis (N, N·m), ``saturated_fraction`` the fraction of cycles the allocator 
 ``estimate_error`` rms of the daemon's estimate − truth, ``tracking_error`` rms of estimate −
 reference, ``within_3sigma`` the fraction of cycles with |estimate − truth| ≤ 3σ (the filter's
 own σ), ``delay_s`` the measured delay per sensor (p50, p95; s, measurement → force acting).
+Over the whole phase: ``widened_fraction`` the fraction of cycles the delay guard flew a widened
+boundary layer, ``omega_flown`` {axis: the widest ISMC Ω flown, m/s or rad/s} (None in logs
+without the guard's columns).
 
 :func:`gains_statement` is results.json's ``gains``: the set flown and where it departs from
 the paper's Section 5.1 gains as printed (issue 9: a run that does not fly them says so).
@@ -33,6 +36,7 @@ ETA = ("eta_x", "eta_y", "eta_z", "eta_psi")
 SIGMA = ("sigma_x", "sigma_y", "sigma_z", "sigma_psi")
 FORCE = ("F_u", "F_v", "F_w", "F_r")
 DELAYS = {"dvl": "delay_dvl", "gyro": "delay_gyro", "pressure": "delay_pressure"}
+OMEGA = ("omega_u", "omega_v", "omega_w", "omega_r")
 
 
 def read_csv(paths) -> dict[str, np.ndarray]:
@@ -134,6 +138,14 @@ def estimator_columns(cyc: dict, truth: dict, w: np.ndarray) -> dict:
     return out
 
 
+def guard_columns(cyc: dict, w: np.ndarray) -> dict:
+    """The delay guard over the cycles ``w``: the fraction flown widened and the widest Ω."""
+    if "widened" not in cyc or not np.any(w):
+        return {"widened_fraction": None, "omega_flown": None}
+    omega = {a: float(np.nanmax(cyc[c][w])) if c in cyc else None for a, c in zip(AXES, OMEGA, strict=True)}
+    return {"widened_fraction": float(np.nanmean(cyc["widened"][w])), "omega_flown": omega}
+
+
 def phase_table(cyc: dict, truth: dict, phases: list[Phase]) -> list[dict]:
     """Per phase: rms and mean error per axis and rms thrust over the last half of the phase."""
     t, e = errors_at_cycles(cyc, truth)
@@ -170,6 +182,7 @@ def phase_table(cyc: dict, truth: dict, phases: list[Phase]) -> list[dict]:
                 "rms_thrust": float(np.sqrt(np.nanmean(thr**2))),
                 "samples": int(np.sum(w)),
                 **estimator_columns(cyc, truth, w),
+                **guard_columns(cyc, (t >= ph.t_start) & (t <= ph.t_end)),
             }
         )
     return out

@@ -97,3 +97,16 @@ def test_results_state_where_the_gains_depart_from_the_papers():
     assert st["flown"]["ismc"]["k_sw"] == [5.0, 5.0, 5.0, 0.5] and "docs/gains.md" in st["why"]
     printed = gains_statement(load_scenario("study-horizontal").gains)
     assert printed["departs_from_paper"] == {} and "why" not in printed
+
+
+def test_phase_says_how_long_the_delay_guard_flew_widened_and_how_wide():
+    cyc, truth = logs()
+    cyc["widened"] = (cyc["t"] < 5.0).astype(float)  # the first quarter of the phase
+    for c, w in zip(("omega_u", "omega_v", "omega_w", "omega_r"), (2.5, 1.5, 2.5, 0.5), strict=True):
+        cyc[c] = np.where(cyc["widened"] > 0, 4.0 * w, w)
+    (r,) = phase_table(cyc, truth, [Phase("ismc", 0.0, 20.0)])
+    assert r["widened_fraction"] == pytest.approx(0.25, abs=0.01)
+    assert r["omega_flown"] == {"surge": 10.0, "sway": 6.0, "heave": 10.0, "yaw": 2.0}
+    del cyc["widened"]
+    (old,) = phase_table(cyc, truth, [Phase("ismc", 0.0, 20.0)])
+    assert old["widened_fraction"] is None and old["omega_flown"] is None
