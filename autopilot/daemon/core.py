@@ -398,9 +398,10 @@ class Autopilot:
         fresh_delays = {k: v for k, v in self.delays.items() if fresh.get(k)}  # a stale sensor is a failsafe
         for ev in self.delay.update(fresh_delays, self.gains, self.safety.armed):
             self.event(Severity.WARNING, ev)
-        why = f"measured delay {self.delay.measured_s:.2f} s: no boundary layer up to omega_max is stable"
-        beyond = self.delay.beyond and self.safety.armed  # the configured action (default: warn, fly the widest)
-        self.safety.set(now, "delay_beyond", beyond, self.cfg.control.delay_beyond, why)
+        if self.cfg.control.delay_beyond is not Action.WARN:  # warn: the guard's own warning, the widest Ω
+            why = f"delay {self.delay.seen_s:.2f} s: no boundary layer up to omega_max is stable"
+            beyond = self.delay.beyond and self.safety.armed
+            self.safety.set(now, "delay_beyond", beyond, self.cfg.control.delay_beyond, why)
         self._record(now, est, eta_r, s, F, u, saturated, fresh)
 
     def _zero_thrust(self) -> None:

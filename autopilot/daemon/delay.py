@@ -12,7 +12,13 @@ failure (:meth:`error`) and, while armed, a warning: never flown silently.
 The delay guard (``control.delay_guard: widen``). At each check the monitor also asks which
 boundary layer Ω per axis the sliding-mode laws need at the measured delay
 (:func:`autopilot.control.widen.widened_omegas`, at :func:`~autopilot.control.widen.guard_delay`,
-cached by the delay rounded up to ``GUARD_RESOLUTION`` samples). When the configured Ω fail
+cached by the delay rounded up to ``GUARD_RESOLUTION`` samples). With the predictor the delay
+the guard judges is the least p95 over the sensors: the lateness of the daemon's reads, which
+every sensor shares (the FOG's, its own latency 2 ms); the predictor covers each sensor's own
+latency and rate (the DVL's p95 is 0.2-0.27 s in flights that met every bound). Without it,
+the worst sensor's, as the check above. The guard acts only while armed: its windows start
+afresh at arming (the start-up's stale sensors are not the flight's), and disarming returns
+the configured gains. When the configured Ω fail
 there, :meth:`flown` gives the gains with Ω widened (never narrowed while late) and the daemon
 retunes the bank bumplessly; each change is one warning naming the axes, the old and new Ω
 and the delay. When the configured gains pass with ``RESTORE_MARGIN`` samples of delay to
@@ -65,9 +71,16 @@ class DelayMonitor:
         self._calm = 0  # consecutive checks the configured gains passed with margin
         self._guard_cache: dict[tuple, tuple] = {}
         self._flown: tuple | None = None  # (configured gains, omegas, the widened GainSet)
+        self._armed = False
+        self.lateness_s = math.nan  # the guard's delay with the predictor: the least p95 of the sensors
+        self.seen_s = math.nan  # the delay the guard last judged (s)
 
     def update(self, delays: dict[str, float], gains, armed: bool) -> list[str]:
         """Add one cycle's delays (s per sensor; nan = none yet); returns warnings to raise."""
+        if armed != self._armed:  # the guard judges the flight by its own delays, not the start-up's
+            self._armed = armed
+            self.window.clear()
+            self.omegas, self.beyond, self._calm = None, False, 0
         for k, v in delays.items():
             if math.isfinite(v):
                 self.window.setdefault(k, deque(maxlen=WINDOW)).append(v)
@@ -75,7 +88,7 @@ class DelayMonitor:
         if self._n % CHECK_EVERY:
             return []
         self._recheck()
-        out = self._guard(gains) if self.widen else []
+        out = self._guard(gains) if self.widen and armed else []
         flying = self.flown(gains)  # widened, the guard's Ω are what is flown (PD+NC is never widened)
         err = self.error(flying)
         if armed and err and (flying, self._key) not in self._warned:
@@ -107,12 +120,15 @@ class DelayMonitor:
     def _guard(self, gains) -> list[str]:
         if self._key is None:
             return []
-        d_meas = min(self.measured_s / self.T, MAX_SAMPLES)
+        # with the predictor: the lateness every sensor shares (the least p95, the FOG's with its
+        # 2 ms latency); the predictor covers each sensor's own latency and rate
+        seen_s = self.seen_s = self.lateness_s if self.predicted else self.measured_s
+        d_meas = min(seen_s / self.T, MAX_SAMPLES)
         d = guard_delay(d_meas, predicted=self.predicted, trust=self.trust, base=self.base)
         need, beyond = self._needed(gains, d)
         configured = {name: getattr(gains, name).omega for name in LAWS}
         self.beyond = any(beyond)
-        dtxt = f"{self.measured_s * 1e3:.0f} ms ({d:.1f} samples checked)"
+        dtxt = f"{seen_s * 1e3:.0f} ms ({d:.1f} samples checked)"
         if need != configured:
             self._calm = 0
             cur = self.omegas or configured
@@ -153,9 +169,10 @@ class DelayMonitor:
         # and three np.percentile pairs were the cycle's p99 (0.3-0.7 ms on the shared machine)
         p95 = [_percentile(sorted(w), 95.0) for w in self.window.values() if w]
         if not p95:
-            self._key, self.measured_s = None, math.nan
+            self._key, self.measured_s, self.lateness_s = None, math.nan, math.nan
             return
         self.measured_s = max(p95)
+        self.lateness_s = min(p95)
         self._key = math.ceil(self.measured_s / self.T / RESOLUTION - 1e-9) * RESOLUTION
 
     def error(self, gains) -> str:

@@ -2,6 +2,7 @@
 layer Ω (bumplessly, said once per change), and the configured gains return when the delay
 has recovered. Before the guard the daemon only warned and flew the failing gains."""
 
+from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -14,7 +15,40 @@ from autopilot.daemon.core import Autopilot
 from autopilot.daemon.cyclelog import COLUMNS
 from autopilot.daemon.delay import CHECK_EVERY, RESTORE_S, DelayMonitor
 from autopilot.settings import Action
-from tests.daemon.fakes import World
+from drivers.samples import GyroSample, PressureSample, VelocitySample
+from tests.daemon.fakes import P_ATM, FakeSensor, World
+
+
+class LateWorld(World):
+    """The fake world read ``lag`` s late, as a busy daemon reads its sensors: every sample keeps
+    its own time stamp and arrives ``lag`` later, in order (a growing lag stalls the stream, a
+    shrinking one delivers the backlog at once)."""
+
+    def __init__(self, vehicle):
+        super().__init__(vehicle)
+        # timeouts above the lag (the SITL's sensors: a sample read 0.3-0.5 s late is not stale)
+        self.dvl, self.gyro, self.pressure = FakeSensor(1.0), FakeSensor(1.0), FakeSensor(1.0)
+        self.lag = 0.0
+        self._line: deque = deque()
+
+    def emit(self):
+        X, Y, Z, P, U, V, W, R = self.x
+        t = self.t
+        self._line.append(
+            (
+                t,
+                (
+                    VelocitySample(t, U, V, W, True),
+                    GyroSample(t, R),
+                    PressureSample(t, P_ATM + 1025 * 9.80665 * Z, 10.0),
+                ),
+            )
+        )
+        while self._line and self._line[0][0] <= self.t - self.lag + 1e-9:
+            dvl, gyro, pressure = self._line.popleft()[1]
+            self.dvl.push(dvl)
+            self.gyro.push(gyro)
+            self.pressure.push(pressure)
 
 
 class RowLog:
@@ -28,10 +62,10 @@ class RowLog:
 
 
 def fly(vehicle, latencies, log=None, setpoints=None, offsets=None):
-    """Arm, ISMC, a 0.5 m sway step; then ``latencies``: [(cycles, DVL latency s)];
+    """Arm, ISMC, a 0.5 m sway step; then ``latencies``: [(cycles, s the sensors are read late)];
     ``setpoints`` {cycle: Setpoint} on the way. Returns the autopilot, the force, the events and
     whether widened, per cycle (``offsets`` gets the bank's transfer offset per cycle)."""
-    world = World(vehicle)
+    world = LateWorld(vehicle)
     clock = ManualClock(0.0)
     ap = Autopilot(vehicle, clock, world.sensors(), world.thrusters, log)
 
@@ -50,7 +84,7 @@ def fly(vehicle, latencies, log=None, setpoints=None, offsets=None):
     ap.drain_events()
     F, events, widened = [], [], []
     for n, lat in latencies:
-        world.dvl_latency = lat
+        world.lag = lat
         for _ in range(n):
             if setpoints and len(F) in setpoints:
                 ap.set_setpoint(setpoints[len(F)], "test")
@@ -64,9 +98,10 @@ def fly(vehicle, latencies, log=None, setpoints=None, offsets=None):
 
 
 def test_late_readings_widen_omega_and_the_configured_gains_return(vehicle):
-    """DVL read 0.34 s late (0.35 s, 3.5 samples, with the actuation) with the predictor: beyond the
-    0.3 s it is trusted for, the guard flies a wider Ω; back at 0.05 s the configured Ω return
-    after RESTORE_S s. One warning per change, the cycle log says widened and the Ω flown."""
+    """Every sensor read 0.34 s late (0.35-0.36 s at use, with the actuation) with the predictor:
+    beyond the 0.3 s it is trusted for, the guard flies a wider Ω; read on time again (0.05 s)
+    the configured Ω return after RESTORE_S s. One warning per change, the cycle log says
+    widened and the Ω flown."""
     log = RowLog()
     restore_cycles = 100 + int(RESTORE_S / 0.1) + 3 * CHECK_EVERY  # the p95 window empties, then the hold
     ap, F, events, widened = fly(vehicle, [(60, 0.05), (150, 0.34), (restore_cycles, 0.05)], log)
@@ -78,7 +113,7 @@ def test_late_readings_widen_omega_and_the_configured_gains_return(vehicle):
     widen = [t for t in texts if t.startswith("delay guard: Ω widened")]
     restored = [t for t in texts if t.startswith("delay guard: configured Ω restored")]
     assert 1 <= len(widen) <= 2 and len(restored) == 1, texts  # not every cycle
-    assert "sway 1.5/1.5→" in widen[0] and "350 ms" in widen[0]
+    assert "sway 1.5/1.5→" in widen[0] and "delay 35" in widen[0], widen  # 0.34 + the actuation (+ ≤ 10 ms)
     rows = log.rows
     late = [r for r in rows[-(restore_cycles + 110) : -(restore_cycles)] if r["widened"]]
     assert late and all(r["omega_v"] > cfg.ismc.omega[1] for r in late)
@@ -135,3 +170,5 @@ def test_monitor_widens_without_the_predictor_at_the_measured_delay(vehicle):
     for _ in range(3 * CHECK_EVERY):
         short.update({"dvl": 0.09}, gains, armed=True)
     assert not short.widened and short.flown(gains) is gains
+    m.update({"dvl": 0.2}, gains, armed=False)  # disarmed: the configured gains, the windows afresh
+    assert not m.widened and m.flown(gains) is gains and len(m.window["dvl"]) == 1
