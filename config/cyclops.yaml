@@ -49,6 +49,14 @@ control:
   # checks the gains at the delay it measures every cycle: a set that fails there is refused.
   predictor: true
   bumpless_tau: 1.0       # s, decay of the transfer offset at a mode switch
+  # The delay guard: while the daemon reads its sensors late (with the predictor: beyond
+  # predictor_trust_s), SMC and ISMC fly the smallest boundary layer Ω per axis stable at the
+  # measured delay, up to omega_max, and the configured Ω return once it has recovered.
+  # delay_beyond: the failsafe action when no Ω up to omega_max is stable (warn: fly the widest).
+  delay_guard: widen      # widen | warn
+  omega_max: [10.0, 10.0, 10.0, 2.0]   # m/s, m/s, m/s, rad/s
+  predictor_trust_s: 0.3  # s
+  delay_beyond: warn
   gains:
     # The paper's Section 5.1 gains fail the sampled-loop check with one sample of delay
     # (SMC ρ = 1.30, ISMC ρ = 1.32: a saturated ±50 N limit cycle). The linear gain of the
