@@ -12,8 +12,9 @@ failure (:meth:`error`) and, while armed, a warning: never flown silently.
 The delay guard (``control.delay_guard: widen``). At each check the monitor also asks which
 boundary layer Ω per axis the sliding-mode laws need at the measured delay
 (:func:`autopilot.control.widen.widened_omegas`, at :func:`~autopilot.control.widen.guard_delay`,
-cached by the delay rounded up to ``GUARD_RESOLUTION`` samples). With the predictor the delay
-the guard judges is the least p95 over the sensors: the lateness of the daemon's reads, which
+cached by the delay rounded up to ``GUARD_RESOLUTION`` samples), on the last ``GUARD_WINDOW``
+cycles' p95 (a late spike at arming costs seconds, not the 10 s window). With the predictor
+the delay the guard judges is the least p95 over the sensors: the lateness of the daemon's reads, which
 every sensor shares (the FOG's, its own latency 2 ms); the predictor covers each sensor's own
 latency and rate (the DVL's p95 is 0.2-0.27 s in flights that met every bound). Without it,
 the worst sensor's, as the check above. The guard acts only while armed: its windows start
@@ -45,7 +46,8 @@ RESOLUTION = 0.1  # samples: the measured delay is rounded up to this before the
 MAX_SAMPLES = 10.0  # the longest delay the check models (control.delay_samples' bound)
 GUARD_RESOLUTION = 0.25  # samples: the guard's delay is rounded up to this (≤ 41 cached Ω searches)
 RESTORE_MARGIN = 0.5  # samples of delay the configured gains must have to spare before they return
-RESTORE_S = 5.0  # s (the vehicle's clock) of passing with that margin before they return
+RESTORE_S = 3.0  # s (the vehicle's clock) of passing with that margin before they return
+GUARD_WINDOW = 30  # cycles (3 s) the guard's p95 looks back: a late spike at arming passes in seconds
 
 
 class DelayMonitor:
@@ -72,7 +74,6 @@ class DelayMonitor:
         self._guard_cache: dict[tuple, tuple] = {}
         self._flown: tuple | None = None  # (configured gains, omegas, the widened GainSet)
         self._armed = False
-        self.lateness_s = math.nan  # the guard's delay with the predictor: the least p95 of the sensors
         self.seen_s = math.nan  # the delay the guard last judged (s)
 
     def update(self, delays: dict[str, float], gains, armed: bool) -> list[str]:
@@ -91,8 +92,9 @@ class DelayMonitor:
         out = self._guard(gains) if self.widen and armed else []
         flying = self.flown(gains)  # widened, the guard's Ω are what is flown (PD+NC is never widened)
         err = self.error(flying)
-        if armed and err and (flying, self._key) not in self._warned:
-            self._warned.add((flying, self._key))
+        said = (flying, min(self._key or 0.0, MAX_SAMPLES + RESOLUTION))  # beyond 10 samples: said once
+        if armed and err and said not in self._warned:
+            self._warned.add(said)
             out.append(f"flying gains that fail the sampled-loop check at the measured delay: {err}")
         return out
 
@@ -122,7 +124,8 @@ class DelayMonitor:
             return []
         # with the predictor: the lateness every sensor shares (the least p95, the FOG's with its
         # 2 ms latency); the predictor covers each sensor's own latency and rate
-        seen_s = self.seen_s = self.lateness_s if self.predicted else self.measured_s
+        recent = [_percentile(sorted(list(w)[-GUARD_WINDOW:]), 95.0) for w in self.window.values() if w]
+        seen_s = self.seen_s = min(recent) if self.predicted else max(recent)
         d_meas = min(seen_s / self.T, MAX_SAMPLES)
         d = guard_delay(d_meas, predicted=self.predicted, trust=self.trust, base=self.base)
         need, beyond = self._needed(gains, d)
@@ -169,10 +172,9 @@ class DelayMonitor:
         # and three np.percentile pairs were the cycle's p99 (0.3-0.7 ms on the shared machine)
         p95 = [_percentile(sorted(w), 95.0) for w in self.window.values() if w]
         if not p95:
-            self._key, self.measured_s, self.lateness_s = None, math.nan, math.nan
+            self._key, self.measured_s = None, math.nan
             return
         self.measured_s = max(p95)
-        self.lateness_s = min(p95)
         self._key = math.ceil(self.measured_s / self.T / RESOLUTION - 1e-9) * RESOLUTION
 
     def error(self, gains) -> str:

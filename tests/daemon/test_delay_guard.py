@@ -13,7 +13,7 @@ from autopilot.daemon.api import Setpoint
 from autopilot.daemon.clock import ManualClock
 from autopilot.daemon.core import Autopilot
 from autopilot.daemon.cyclelog import COLUMNS
-from autopilot.daemon.delay import CHECK_EVERY, RESTORE_S, DelayMonitor
+from autopilot.daemon.delay import CHECK_EVERY, GUARD_WINDOW, RESTORE_S, DelayMonitor
 from autopilot.settings import Action
 from drivers.samples import GyroSample, PressureSample, VelocitySample
 from tests.daemon.fakes import P_ATM, FakeSensor, World
@@ -103,7 +103,7 @@ def test_late_readings_widen_omega_and_the_configured_gains_return(vehicle):
     the configured Ω return after RESTORE_S s. One warning per change, the cycle log says
     widened and the Ω flown."""
     log = RowLog()
-    restore_cycles = 100 + int(RESTORE_S / 0.1) + 3 * CHECK_EVERY  # the p95 window empties, then the hold
+    restore_cycles = GUARD_WINDOW + int(RESTORE_S / 0.1) + 3 * CHECK_EVERY  # the window empties, then the hold
     ap, F, events, widened = fly(vehicle, [(60, 0.05), (150, 0.34), (restore_cycles, 0.05)], log)
     cfg = vehicle.control.gains
     assert not widened[:60].any()  # on time: the configured gains
@@ -126,10 +126,10 @@ def test_the_switches_are_bumpless(vehicle):
     first cycle on the new Ω sends the last force, and the law's own jump (the transfer offset
     the bank's retune arms, several N here) decays from there. A hard swap would step it."""
     offsets: list = []
-    sp = {300: Setpoint(y=0.0, z=1.0)}  # moving again when the configured Ω return (~cycle 314)
+    sp = {200: Setpoint(y=0.0, z=1.0)}  # moving again when the configured Ω return (~cycle 214)
     ap, F, events, widened = fly(vehicle, [(15, 0.05), (150, 0.34), (220, 0.05)], setpoints=sp, offsets=offsets)
     switches = np.flatnonzero(widened[1:] != widened[:-1]) + 1  # widened[k] flips at the end of cycle k
-    assert len(switches) == 2 and 300 < switches[1] < 330, switches
+    assert len(switches) == 2 and 200 < switches[1] < 240, switches
     for k in switches:  # the bank retunes at the start of cycle k + 1
         assert np.allclose(F[k + 1], F[k], atol=1e-6), (k, F[k + 1] - F[k])
         assert np.max(np.abs(offsets[k + 1])) > 0.5, (k, offsets[k + 1])  # there was a jump to absorb
@@ -172,3 +172,14 @@ def test_monitor_widens_without_the_predictor_at_the_measured_delay(vehicle):
     assert not short.widened and short.flown(gains) is gains
     m.update({"dvl": 0.2}, gains, armed=False)  # disarmed: the configured gains, the windows afresh
     assert not m.widened and m.flown(gains) is gains and len(m.window["dvl"]) == 1
+
+
+def test_a_delay_beyond_the_model_is_said_once_not_at_every_check(vehicle):
+    """Through the stack a daemon read 1.1-1.8 s late after arming said "beyond 10 samples" at
+    every check (each delay a new key); now once while it stays beyond."""
+    gains = vehicle.control.gains
+    m = DelayMonitor(replace(vehicle.control, delay_guard=DelayGuard.WARN))
+    out = []
+    for d in np.linspace(1.8, 1.1, 12 * CHECK_EVERY):
+        out += m.update({"pressure": float(d), "gyro": 0.02}, gains, armed=True)
+    assert len([w for w in out if "beyond" in w]) == 1, out
