@@ -1,7 +1,10 @@
 """The per-cycle record, written as CSV by a background thread so the loop never waits on disk.
 
-The loop calls :meth:`CycleLog.write` with a tuple of numbers (cheap: an append to a bounded
-buffer that never blocks and wakes no thread; a full buffer drops the row and counts it). The
+The loop calls :meth:`CycleLog.write` with a tuple of numbers. It turns the row into its CSV
+line there and then (about 15 µs) and appends it to a bounded buffer that never blocks and wakes
+no thread; a full buffer drops the row and counts it. The writer thread formats nothing: it holds
+the GIL only to join lines, so it cannot keep the loop from its deadline. (Formatting a second's
+rows in the thread held the GIL 4–25 ms a batch at 10× and was most of the soak's overruns.) The
 thread wakes every ``flush_interval`` (≤ 1 s, so a power cut loses at most that), writes what
 was buffered as one batch, flushes and fsyncs (one wakeup per interval, not one per row), and rotates
 to a new file at ``rotate_bytes``, keeping ``keep`` files (:class:`~autopilot.daemon.rotation.Rotation`,
@@ -17,7 +20,6 @@ cycle's force acts (the measured delay).
 from __future__ import annotations
 
 import contextlib
-import csv
 import os
 import threading
 import time
@@ -41,6 +43,26 @@ COLUMNS = (
 )
 
 RETRY_S = 5.0  # s between attempts to open a new file after the disk failed
+_QUOTE = frozenset(',"\r\n')
+
+
+def csv_line(row) -> str:
+    """One row as the line :func:`csv.writer` writes for it (floats as ``.6g``, ``\r\n`` end)."""
+    return ",".join([_field(x) for x in row]) + "\r\n"
+
+
+def _field(x) -> str:
+    if isinstance(x, float):  # numpy's float64 too
+        return f"{x:.6g}"
+    if x is None:
+        return ""
+    text = str(x)
+    if _QUOTE.isdisjoint(text):
+        return text
+    return '"' + text.replace('"', '""') + '"'
+
+
+HEADER = csv_line(COLUMNS)
 
 
 class CycleLog:
@@ -59,7 +81,7 @@ class CycleLog:
         self.flush_interval = flush_interval
         self.prefix = prefix
         self.maxsize = maxsize
-        self.q: deque = deque()  # rows not yet written; append/popleft are atomic (one producer, one consumer)
+        self.q: deque = deque()  # CSV lines not yet written; append/popleft are atomic (one producer, one consumer)
         self.dropped = 0
         self.rows = 0
         self._errors = 0
@@ -82,11 +104,11 @@ class CycleLog:
         self._thread.start()
 
     def write(self, row) -> None:
-        """Queue one row (a sequence matching :data:`COLUMNS`); never blocks."""
+        """Queue one row (a sequence matching :data:`COLUMNS`) as its CSV line; never blocks."""
         if len(self.q) >= self.maxsize:
             self.dropped += 1
         else:
-            self.q.append(row)
+            self.q.append(csv_line(row))
 
     def close(self, timeout: float = 5.0) -> None:
         self._stop.set()
@@ -101,10 +123,9 @@ class CycleLog:
     def _open(self):
         path = self.rotation.next_path()
         f = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115 - closed by _run
-        w = csv.writer(f)
-        w.writerow(COLUMNS)
+        f.write(HEADER)
         self.rotation.opened(path)
-        return f, w
+        return f
 
     def _run(self) -> None:
         """Write until closed. A failing disk (full, gone, read-only) never reaches the loop: the
@@ -133,16 +154,16 @@ class CycleLog:
         return n
 
     def _write_files(self) -> None:
-        f, w = self._open()
+        f = self._open()
         last_flush = time.monotonic()
         try:
             while not (self._stop.is_set() and not self.q):
                 if not self._stop.is_set():
                     self._stop.wait(max(last_flush + self.flush_interval - time.monotonic(), 0.0))
                 q = self.q  # the rows there now; those appended meanwhile wait for the next batch
-                batch = [[f"{x:.6g}" if isinstance(x, float) else x for x in q.popleft()] for _ in range(len(q))]
+                batch = [q.popleft() for _ in range(len(q))]
                 try:
-                    w.writerows(batch)
+                    f.write("".join(batch))
                 except OSError:
                     self.dropped += len(batch)
                     raise
@@ -155,7 +176,7 @@ class CycleLog:
                     last_flush = now
                     if self.rotation.due(f.tell()):
                         f.close()
-                        f, w = self._open()
+                        f = self._open()
             f.flush()
             os.fsync(f.fileno())
         finally:
