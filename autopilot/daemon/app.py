@@ -14,6 +14,7 @@ import gc
 import logging
 import os
 import signal
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,7 @@ from drivers import registry
 from drivers.errors import DriverError
 
 log = logging.getLogger("autopilot")
+SWITCH_INTERVAL_S = 0.001  # s a thread may keep the GIL once another wants it (CPython default 0.005)
 
 
 def make_clock(cfg: VehicleConfig) -> Clock:
@@ -127,6 +129,10 @@ class Daemon:
         # collection inside a cycle walks only what was made since, not every module and pymavlink table
         gc.collect()
         gc.freeze()
+        # the link's and the logs' threads share the GIL with the loop: a thread that computes keeps
+        # it up to the switch interval once the loop wants it (5 ms by default: half a period at 10x)
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         ready_task = asyncio.create_task(self._announce_ready(), name="ready")
         stop_task = asyncio.create_task(stop.wait(), name="stop")
         try:
@@ -145,6 +151,7 @@ class Daemon:
                 await loop_task
             await self.close()
             gc.unfreeze()  # what was frozen may be garbage now (tests run many daemons in one process)
+            sys.setswitchinterval(switch)
 
     async def _announce_ready(self) -> None:
         deadline = self.clock.now() + self.cfg.daemon.startup_timeout * self.clock.speedup

@@ -12,7 +12,7 @@ from dataclasses import replace
 import can
 import pytest
 
-from autopilot.daemon.app import Daemon
+from autopilot.daemon.app import SWITCH_INTERVAL_S, Daemon
 from autopilot.daemon.mavlink.settings import MavlinkConfig
 from autopilot.daemon.settings import LogConfig, SensorsConfig, ThrustersConfig
 from autopilot.errors import ConfigError
@@ -71,15 +71,20 @@ def test_run_ready_watchdog_stop_and_zero_before_close(vehicle, tmp_path, notify
             esc.step(time.monotonic())
             await asyncio.sleep(0.01)
         seen = {e: esc.raw_command(e) for e in range(8)}
+        seen["switch"] = sys.getswitchinterval()
         stop.set()
         rc = await task
         for _ in range(20):
             esc.step(time.monotonic())
         return d, rc, seen
 
+    switch = sys.getswitchinterval()
     d, rc, seen = asyncio.run(scenario())
     esc_bus.shutdown()
     assert rc == 0
+    # a thread gives the GIL back to the loop within SWITCH_INTERVAL_S while it runs, and the
+    # process's own setting comes back after
+    assert seen.pop("switch") == pytest.approx(SWITCH_INTERVAL_S) and sys.getswitchinterval() == switch
     assert all(v == 0 for v in seen.values())  # disarmed: zero on every thruster
     msgs = "\n".join(received(notify_socket))
     assert "READY=1" in msgs and "WATCHDOG=1" in msgs and "STOPPING=1" in msgs
