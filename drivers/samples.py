@@ -23,7 +23,9 @@ class VelocitySample:
     altitude: float = float("nan")  # m above the bottom, nan when unknown
     fom: float = float("nan")  # figure of merit, m/s
     status: int = 0  # product status word (0 = no warning); see the driver
-    latency: float = NOT_REPORTED  # s, measurement → transmission as the DVL reports it; nan: not reported
+    # s, measurement → receipt: the DVL's own latency plus how much later than its promptest recent
+    # report this one was read (drivers.clockmap); nan: not reported
+    latency: float = NOT_REPORTED
 
 
 def transmission_latency(time_of_validity: object, time_of_transmission: object) -> float:

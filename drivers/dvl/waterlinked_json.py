@@ -34,8 +34,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from drivers.base import LineParser, Sample, StreamDriver, TcpOptions
+from drivers.clockmap import DeviceClock
 from drivers.dvl.plausibility import DvlLimits, Plausibility, PlausibilityOptions
-from drivers.samples import PositionSample, VelocitySample, transmission_latency
+from drivers.samples import PositionSample, VelocitySample
 
 __all__ = [
     "WaterLinkedJsonDvl",
@@ -121,6 +122,7 @@ class WaterLinkedJsonParser(LineParser):
         self.responses: deque[dict[str, Any]] = deque(maxlen=16)
         self.plausibility = Plausibility(limits)
         self.implausible = self.plausibility.rejected
+        self.device_clock = DeviceClock()  # time_of_validity on our clock: a report read late says so
 
     def _parse_line(self, line: bytes, t: float) -> tuple[list[Sample], int] | None:
         text = line.decode("utf-8", errors="surrogateescape")
@@ -165,7 +167,7 @@ class WaterLinkedJsonParser(LineParser):
         fom = _num(obj, "fom", math.nan)
         if not self.plausibility.velocity_ok(vx, vy, vz, valid, altitude, fom, _covariance(obj)):
             raise ValueError("velocity: implausible")
-        lat = transmission_latency(obj.get("time_of_validity"), obj.get("time_of_transmission"))
+        lat = self.device_clock.of_report(obj.get("time_of_validity"), obj.get("time_of_transmission"), t)
         return VelocitySample(
             t=t, vx=vx, vy=vy, vz=vz, valid=valid, altitude=altitude, fom=fom, status=_status(obj), latency=lat
         )

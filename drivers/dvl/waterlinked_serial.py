@@ -30,8 +30,9 @@ from collections import deque
 from dataclasses import dataclass
 
 from drivers.base import LineParser, Sample, SerialOptions, StreamDriver
+from drivers.clockmap import DeviceClock
 from drivers.dvl.plausibility import DvlLimits, Plausibility, PlausibilityOptions
-from drivers.samples import PositionSample, VelocitySample, transmission_latency
+from drivers.samples import PositionSample, VelocitySample
 
 __all__ = [
     "WaterLinkedSerialDvl",
@@ -115,6 +116,7 @@ class WaterLinkedSerialParser(LineParser):
         self.responses: deque[tuple[str, list[str]]] = deque(maxlen=16)
         self.plausibility = Plausibility(limits)
         self.implausible = self.plausibility.rejected
+        self.device_clock = DeviceClock()  # time_of_validity on our clock: a report read late says so
 
     def _parse_line(self, line: bytes, t: float) -> tuple[list[Sample], int] | None:
         star = len(line) - 3
@@ -175,7 +177,7 @@ class WaterLinkedSerialParser(LineParser):
             altitude=altitude,
             fom=fom,
             status=int(f[10]),
-            latency=transmission_latency(_number(f[7]), _number(f[8])),
+            latency=self.device_clock.of_report(_number(f[7]), _number(f[8]), t),
         )
 
     def _position(self, f: list[str], t: float) -> PositionSample:
