@@ -59,6 +59,16 @@ def cmd_soak(args) -> int:
     return soak.main(args)
 
 
+def _priority(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= v <= 99:
+        raise argparse.ArgumentTypeError(f"must be in [0, 99] (0 = normal scheduling), got {text}")
+    return v
+
+
 def _speedup(text: str) -> float:
     from sitl.fullstack import MAX_SPEEDUP
 
@@ -156,6 +166,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--tolerate-lag",
         action="store_true",
         help="record a speedup the machine does not hold per row instead of stopping the soak",
+    )
+    s.add_argument(
+        "--realtime",
+        type=_priority,
+        default=0,
+        metavar="PRIO",
+        help="run the daemon at SCHED_FIFO priority PRIO as the vehicle does (config/cyclops.yaml: 20; "
+        "needs root or CAP_SYS_NICE, else it runs on normally and says so; default: %(default)s, normal)",
     )
     s.add_argument("--out", default=None)
     s.set_defaults(func=cmd_soak)

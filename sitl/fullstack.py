@@ -213,16 +213,22 @@ class Watch:
             )
 
 
-def daemon_config(run_dir: Path, ready: dict, gcs_port: int, thruster_tau_s: float = 0.0) -> Path:
+def daemon_config(
+    run_dir: Path, ready: dict, gcs_port: int, thruster_tau_s: float = 0.0, realtime_priority: int = 0
+) -> Path:
     """config/sitl.yaml with this run's paths, the plant's ports and CAN channel, and an extra
     MAVLink endpoint for the scripted ground station (QGC's udpout 14550 stays).
 
     ``thruster_tau_s``: the plant's thruster spin-up (the scenario's ``sitl.escs.spinup_tau_s``,
     s): the daemon is told it as ``control.thruster_tau_s`` (the sampled-loop check's thruster
     lag) and its thruster health accepts a spin-up up to twice it (``rpm_tau_s``), as a vehicle
-    file would say of its own thrusters. 0 (instant thrusters) leaves the file's values."""
+    file would say of its own thrusters. 0 (instant thrusters) leaves the file's values.
+    ``realtime_priority``: the daemon's SCHED_FIFO priority, as the vehicle file gives it (0: the
+    file's normal scheduling; the daemon says so and runs on normally where it may not set it)."""
     data = yaml.safe_load(SITL_CONFIG.read_text())
     d = data["daemon"]
+    if realtime_priority:
+        d["realtime"] = {"priority": int(realtime_priority)}
     if thruster_tau_s > 0.0:
         data.setdefault("control", {})["thruster_tau_s"] = float(thruster_tau_s)
         d["thrusters"].setdefault("options", {})["rpm_tau_s"] = 2.0 * float(thruster_tau_s)
@@ -427,8 +433,11 @@ def overruns_before(cyc: dict, t: float | None, since: float | None = None) -> i
     return n - (int(np.nanmax(base)) if base.size else 0)
 
 
-def launch(scn, scenario_arg: str, speedup: float, run_dir: Path, log, extra_plant: tuple = ()):
-    """Start the plant, then the daemon on its endpoints: (plant, daemon, clock, gcs_port, ready)."""
+def launch(
+    scn, scenario_arg: str, speedup: float, run_dir: Path, log, extra_plant: tuple = (), realtime_priority: int = 0
+):
+    """Start the plant, then the daemon on its endpoints: (plant, daemon, clock, gcs_port, ready).
+    ``realtime_priority``: see :func:`daemon_config`."""
     epoch = time.monotonic() + STARTUP_MARGIN
     clock = ScaledClock(speedup, epoch)
     env = dict(
@@ -472,7 +481,7 @@ def launch(scn, scenario_arg: str, speedup: float, run_dir: Path, log, extra_pla
         ready = json.loads(ready_line.split(" ", 2)[2])
         log(f"{can_line}   (scenario {scn.name}, speedup {speedup:g}, run dir {run_dir})")
         gcs_port = free_udp_port()
-        cfg_path = daemon_config(run_dir, ready, gcs_port, scn.sitl.escs.spinup_tau_s)
+        cfg_path = daemon_config(run_dir, ready, gcs_port, scn.sitl.escs.spinup_tau_s, realtime_priority)
         surface_zero(scn, run_dir / "state")
         daemon = Proc(
             "daemon", [sys.executable, "-m", "autopilot", "--config", str(cfg_path)], env, run_dir / "daemon.log"

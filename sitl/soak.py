@@ -165,10 +165,18 @@ def format_table(rows: list[Sample]) -> str:
 
 
 def soak(
-    scenario: str, hours: float, speedup: float, every: float, run_dir: Path, log, tolerate_lag: bool = False
+    scenario: str,
+    hours: float,
+    speedup: float,
+    every: float,
+    run_dir: Path,
+    log,
+    tolerate_lag: bool = False,
+    realtime_priority: int = 0,
 ) -> dict:
     """Hold ``scenario``'s step depth (its plant, its gains) in ISMC for ``hours`` simulated hours;
-    returns the report (also written to ``run_dir/soak.json``)."""
+    returns the report (also written to ``run_dir/soak.json``). ``realtime_priority``: the
+    daemon's SCHED_FIFO priority, as on the vehicle (0: normal scheduling, the SITL file's)."""
     if not 0 < hours <= MAX_HOURS:
         raise ValueError(f"--hours must be in (0, {MAX_HOURS:g}], got {hours}")
     if not every > 0:
@@ -180,7 +188,9 @@ def soak(
     rows: list[Sample] = []
     stopped = "completed"
     overruns0 = 0
-    plant, daemon, clock, gcs_port, _ = launch(scn, scenario, speedup, run_dir, log)
+    plant, daemon, clock, gcs_port, _ = launch(
+        scn, scenario, speedup, run_dir, log, realtime_priority=realtime_priority
+    )
     watch = Watch(plant, daemon, speedup, log, tolerate_lag=tolerate_lag)
     watch.since = float("inf")  # a lag counts once armed (recorded per row in any case)
     gcs = None
@@ -246,10 +256,25 @@ def soak(
         "tlog_growth_mb_per_h": growth_per_hour(rows, "tlog_mb"),
         "failsafes": rows[-1].failsafes if rows else 0,
         "overruns": rows[-1].overruns if rows else 0,
+        "scheduling": daemon_scheduling(run_dir / "daemon.log"),
         "rows": [asdict(r) for r in rows],
     }
     (run_dir / "soak.json").write_text(json.dumps(report, indent=2))
     return report
+
+
+def daemon_scheduling(log_path: Path) -> str:
+    """How the daemon was scheduled, as its log says (SCHED_FIFO or why not; normal otherwise)."""
+    try:
+        text = log_path.read_text(errors="replace")
+    except OSError:
+        return "unknown (no daemon log)"
+    for line in text.splitlines():
+        if "real-time scheduling:" in line:
+            return line.split("real-time scheduling:", 1)[1].strip()
+        if "cannot set SCHED_FIFO" in line:
+            return "normal: " + line.split("cannot set ", 1)[1].strip()
+    return "normal (daemon.realtime.priority 0)"
 
 
 def main(args) -> int:
@@ -267,13 +292,15 @@ def main(args) -> int:
         run_dir,
         log,
         tolerate_lag=args.tolerate_lag,
+        realtime_priority=args.realtime,
     )
     print(format_table([Sample(**r) for r in rep["rows"]]))
     g = rep["rss_daemon_growth_mb_per_h"]
     print(
         f"{rep['result']}; failsafes {rep['failsafes']}, overruns {rep['overruns']}, daemon RSS growth "
         + (f"{g:+.2f} MB/h" if g is not None else "n/a (fewer than 3 rows)")
-        + f", speedup {'held' if rep['speedup_held'] else 'NOT HELD'}; wrote {run_dir / 'soak.json'}"
+        + f", speedup {'held' if rep['speedup_held'] else 'NOT HELD'}, daemon scheduling {rep['scheduling']}; "
+        + f"wrote {run_dir / 'soak.json'}"
     )
     ok = rep["result"] == "completed" and rep["failsafes"] == 0
     return 0 if ok else 1

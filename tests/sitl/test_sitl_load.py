@@ -282,6 +282,31 @@ def test_the_daemon_is_told_the_plant_s_thruster_spin_up(tmp_path):
     assert "thruster_tau_s" not in plain["control"] and "rpm_tau_s" not in plain["daemon"]["thrusters"]["options"]
 
 
+def test_a_soak_can_schedule_the_daemon_as_the_vehicle_does(tmp_path):
+    """``auv-sitl soak --realtime 20`` gives the daemon the vehicle file's SCHED_FIFO priority (the
+    SITL file's is 0), and the report says how the daemon really ran, from its own log."""
+    import yaml
+
+    from autopilot.config import load_vehicle
+    from sitl import cli
+    from sitl.soak import daemon_scheduling
+
+    ready = {"daemon_options": {"thrusters": {"channel": "x"}}}
+    fullstack.daemon_config(tmp_path, ready, 14551, realtime_priority=20)
+    assert load_vehicle(tmp_path / "daemon.yaml").daemon.realtime.priority == 20
+    plain = yaml.safe_load(fullstack.daemon_config(tmp_path, ready, 14551).read_text())
+    assert plain["daemon"]["realtime"]["priority"] == 0
+    assert cli.build_parser().parse_args(["soak", "--realtime", "20"]).realtime == 20
+    with pytest.raises(SystemExit):
+        cli.build_parser().parse_args(["soak", "--realtime", "100"])
+    log = tmp_path / "daemon.log"
+    log.write_text("x INFO real-time scheduling: SCHED_FIFO priority 20 (CAP_SYS_NICE)\n")
+    assert daemon_scheduling(log) == "SCHED_FIFO priority 20 (CAP_SYS_NICE)"
+    log.write_text("x WARNING cannot set SCHED_FIFO priority 20: not permitted: no CAP_SYS_NICE\n")
+    assert daemon_scheduling(log).startswith("normal: SCHED_FIFO priority 20: not permitted")
+    assert daemon_scheduling(tmp_path / "none.log").startswith("unknown")
+
+
 def test_an_aborted_attempt_s_failsafes_are_reported_apart_from_the_flight_s(monkeypatch, tmp_path):
     """Flown again at a lower speedup in the same directory, the flight read the aborted attempt's
     cycle log with its own and counted its failsafes as spurious: the aborted attempt's files are
