@@ -99,11 +99,16 @@ def widened_omegas(
     Ω up to ``omega_max`` passes (then that axis gets ``omega_max``, the softest on offer)."""
     out: dict[str, tuple] = {}
     beyond = [False] * 4
+    memo: dict[tuple, float | None] = {}  # axes with the same gains (surge and heave, as shipped) search once
     for name in LAWS:
         law = getattr(gains, name)
         row = []
         for i in range(4):
-            w = smallest_omega(law, i, T, d, rho_max, max(float(omega_max[i]), law.omega[i]), tau_s)
+            top = max(float(omega_max[i]), law.omega[i])
+            key = (name, law.omega[i], top, *axis_gains(law, i, 1.0))
+            if key not in memo:
+                memo[key] = smallest_omega(law, i, T, d, rho_max, top, tau_s)
+            w = memo[key]
             if w is None:
                 beyond[i] = True
                 w = max(float(omega_max[i]), law.omega[i])
