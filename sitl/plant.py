@@ -14,37 +14,44 @@ RK4 stage time). Both are body-frame (N, N·m).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import Generic, SupportsFloat, TypeVar
 
 import numpy as np
 
 from autopilot.model.params import VehicleParams
 
+# One coefficient: a float for one vehicle (:meth:`PlantCoeffs.from_params`), an (N,) array for N
+# (:meth:`PlantCoeffs.batch`); the integrators on Python floats take ``PlantCoeffs[float]``.
+Coeff = TypeVar("Coeff", float, np.ndarray)
+State = tuple[float, float, float, float, float, float, float, float]  # (x, y, z, ψ, u, v, w, r)
+
 
 @dataclass(frozen=True)
-class PlantCoeffs:
+class PlantCoeffs(Generic[Coeff]):
     """Coefficients of eq (1) prepared for the component form; each a float or an (N,) array."""
 
-    m_u: object
-    m_v: object
-    i_mu: object
-    i_mv: object
-    i_mw: object
-    i_Ir: object
-    dm: object  # m_v − m_u
-    k_u: object
-    k_uu: object
-    k_v: object
-    k_vv: object
-    k_w: object
-    k_ww: object
-    k_r: object
-    k_rr: object
-    g_w: object  # g₃ of eq (1): net buoyancy pushes towards −z
+    m_u: Coeff
+    m_v: Coeff
+    i_mu: Coeff
+    i_mv: Coeff
+    i_mw: Coeff
+    i_Ir: Coeff
+    dm: Coeff  # m_v − m_u
+    k_u: Coeff
+    k_uu: Coeff
+    k_v: Coeff
+    k_vv: Coeff
+    k_w: Coeff
+    k_ww: Coeff
+    k_r: Coeff
+    k_rr: Coeff
+    g_w: Coeff  # g₃ of eq (1): net buoyancy pushes towards −z
 
     @classmethod
-    def from_params(cls, p: VehicleParams) -> PlantCoeffs:
-        return cls(
+    def from_params(cls, p: VehicleParams) -> PlantCoeffs[float]:
+        return PlantCoeffs(
             p.m_u,
             p.m_v,
             1.0 / p.m_u,
@@ -64,13 +71,15 @@ class PlantCoeffs:
         )
 
     @classmethod
-    def batch(cls, p: VehicleParams, drag_factors: np.ndarray, buoyancy=None) -> PlantCoeffs:
+    def batch(
+        cls, p: VehicleParams, drag_factors: np.ndarray, buoyancy: float | np.ndarray | None = None
+    ) -> PlantCoeffs[np.ndarray]:
         """N vehicles: ``drag_factors`` (4, N) multiply each axis's linear and quadratic drag."""
         f = np.asarray(drag_factors, dtype=float)
         n = f.shape[1]
         one = np.ones(n)
         b = p.buoyancy * one if buoyancy is None else np.asarray(buoyancy, dtype=float) * one
-        return cls(
+        return PlantCoeffs(
             p.m_u * one,
             p.m_v * one,
             one / p.m_u,
@@ -90,7 +99,13 @@ class PlantCoeffs:
         )
 
 
-def f(x, F, c: PlantCoeffs, cos=math.cos, sin=math.sin):
+def f(
+    x: Sequence[float],
+    F: Sequence[float],
+    c: PlantCoeffs[float],
+    cos: Callable[[float], float] = math.cos,
+    sin: Callable[[float], float] = math.sin,
+) -> State:
     """ẋ for x = (x, y, z, ψ, u, v, w, r) and body force F = (F_u, F_v, F_w, T_r).
 
     Kinematics eq (4)-(5); dynamics eq (1) with C(ν)ν = [−m_v v r, m_u u r, 0, (m_v−m_u) u v],
@@ -111,16 +126,16 @@ def f(x, F, c: PlantCoeffs, cos=math.cos, sin=math.sin):
 
 
 def advance(
-    x,
-    F,
-    c: PlantCoeffs,
+    x: Iterable[SupportsFloat],
+    F: Iterable[SupportsFloat],
+    c: PlantCoeffs[float],
     t0: float,
     T: float,
     n_sub: int,
-    a_sin=(0.0, 0.0, 0.0, 0.0),
+    a_sin: Iterable[SupportsFloat] = (0.0, 0.0, 0.0, 0.0),
     omega: float = 0.0,
     phase: float = 0.0,
-):
+) -> State:
     """Integrate one vehicle over one controller sample [t0, t0+T] with ``n_sub`` classical RK4
     steps (h = T/n_sub), on Python floats.
 
@@ -183,21 +198,21 @@ def advance(
 
 
 def rk4_reference(
-    x,
-    F,
-    c: PlantCoeffs,
+    x: Sequence[float],
+    F: Sequence[float],
+    c: PlantCoeffs[float],
     t0: float,
     T: float,
     n_sub: int,
-    a_sin=(0.0, 0.0, 0.0, 0.0),
+    a_sin: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
     omega: float = 0.0,
     phase: float = 0.0,
-):
+) -> tuple[float, ...]:
     """Plain RK4 on :func:`f` (readable, slow): the yardstick the fast integrators are tested on."""
     h = T / n_sub
     x = tuple(float(q) for q in x)
 
-    def force(t):
+    def force(t: float) -> tuple[float, ...]:
         s_ = math.sin(omega * t + phase)
         return tuple(Fi + ai * s_ for Fi, ai in zip(F, a_sin, strict=True))
 
