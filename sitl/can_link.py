@@ -32,7 +32,7 @@ import termios
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import urlsplit
 
 import can
@@ -101,6 +101,7 @@ def resolve(spec: str | None, configured: Mapping[str, Any], *, any_port: bool =
     if kind in ("slcan", "slcan-pty"):
         return CanChoice("slcan-pty", arg or (channel if channel.startswith("/") else DEFAULT_PTY_LINK))
     if kind == "slcan-tcp":
+        port: str | int  # the text after the last ':' of the spec, or the configured channel's port
         host, _, port = arg.rpartition(":") if arg else ("", "", "")
         if not arg:
             host, port = _socket_url_address(channel) or ("127.0.0.1", 0)
@@ -111,7 +112,13 @@ def resolve(spec: str | None, configured: Mapping[str, Any], *, any_port: bool =
     )
 
 
-class _PlantAdapterMixin:
+if TYPE_CHECKING:  # the mixin's methods use and extend SlcanDeviceBus's; at run time it derives from object
+    _AdapterBase = SlcanDeviceBus
+else:
+    _AdapterBase = object
+
+
+class _PlantAdapterMixin(_AdapterBase):
     """What the emulated adapter adds to :class:`SlcanDeviceBus`: frames from the bus are only
     forwarded to the host while it has the channel open (as a real adapter), and in bus-off
     the adapter neither forwards nor acknowledges (``T`` lines are answered with BEL)."""

@@ -34,9 +34,9 @@ def figure(data: dict[float, dict], path: Path, title: str) -> Path:
     oms = list(data)
     fig, axs = plt.subplots(1, 3, figsize=(13, 4))
     for c in CONTROLLERS:
-        rows = [data[o].get(c) for o in oms]
-        xs = [o for o, r in zip(oms, rows, strict=True) if r]
-        rows = [r for r in rows if r]
+        found = [data[o].get(c) for o in oms]  # None where that run has no such phase
+        xs = [o for o, r in zip(oms, found, strict=True) if r]
+        rows = [r for r in found if r]
         kw = {"color": COLORS[c], "marker": "o", "label": LABELS[c]}
         axs[0].plot(xs, [100 * r["saturated_fraction"] for r in rows], **kw)
         axs[1].plot(xs, [r["rms_thrust"] for r in rows], **kw)

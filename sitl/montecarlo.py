@@ -78,11 +78,11 @@ def draw_runs(scn: Scenario, seed: int, first: int, n: int, spread: float, rando
         rng = run_rng(seed, first + j)
         drag[:, j] = factor * rng.uniform(1 - spread, 1 + spread, size=4)
         phase[j] = dist.sinusoid.phase + (rng.uniform(0, 2 * math.pi) if random_phase else 0.0)
-        if noisy:  # as standard_normal((K, 8)) * sig, without the temporaries
+        if noise is not None:  # as standard_normal((K, 8)) * sig, without the temporaries
             nj = noise[j]
             rng.standard_normal(out=nj)
             nj *= sig
-        if has_rand:  # uniform(-1, 1) is −1 + 2·random() (2·u is exact): the same numbers, 3× faster
+        if rand is not None:  # uniform(-1, 1) is −1 + 2·random() (2·u is exact): the same numbers, 3× faster
             rj = rand[j]
             rng.random(out=rj)
             rj *= 2.0
@@ -323,7 +323,7 @@ def _numpy_batch(
 
 
 def summarise(res: BatchResult, axes) -> dict:
-    out = {}
+    out: dict[str, dict[str, float] | int | float] = {}  # per axis {median, p95, max}, then the counts
     ok = ~res.unstable
     for axis in axes:
         i = AXIS_NAMES.index(axis)

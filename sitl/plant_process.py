@@ -248,13 +248,13 @@ class Plant:
         self.phase = d.sinusoid.phase
         self._rand_rng = np.random.default_rng([scn.seed, 1])
         self._rand_k: int | None = None
-        self._rand = (0.0,) * 4
+        self._rand: tuple[float, ...] = (0.0,) * 4  # this period's random force (N, N·m)
         pose = scn.sitl.initial if scn.sitl.initial is not None else scn.reference.start
         self.x = (*(float(q) for q in pose), 0.0, 0.0, 0.0, 0.0)
         self.h = scn.period / scn.substeps
         self.t = math.floor(clock.now() / self.h) * self.h  # on the step grid of simulated time
-        self.u = (0.0,) * 8
-        self.F = (0.0,) * 4
+        self.u: tuple[float, ...] = (0.0,) * 8  # thrusts obeyed (N), one per thruster
+        self.F: tuple[float, ...] = (0.0,) * 4  # their body force B·u (N, N·m)
 
         ds = sitl.daemon
         thr = DroneCanThrusters("plant-view", dict(ds.thrusters.options))  # parses; opens nothing

@@ -104,8 +104,8 @@ def simulate_realistic(
     rng = np.random.default_rng([seed, 2])
     ref = scn.reference.make()
     dist = scn.disturbance
-    a_sin, omega, d_const, _ = dist.forces()
-    d_const = np.asarray(d_const)
+    a_sin, omega, const, _ = dist.forces()
+    d_const = np.asarray(const)  # (4,) N: added to the held force each sample
     T, K = scn.period, scn.n_samples
     n_sub = int(round(T / H))
     d_rand_seq = dist.random_sequence(seed, K)

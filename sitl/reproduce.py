@@ -14,10 +14,11 @@ from pathlib import Path
 from autopilot.config import VehicleConfig
 from sitl import figures
 from sitl.scenario import load_scenario
-from sitl.study import simulate
+from sitl.study import Trace, simulate
 
 SCENARIOS = {"horizontal": "study-horizontal", "heave_step": "study-heave-step", "heave_sine": "study-heave-sine"}
 CONTROLLERS = ("pd", "smc", "ismc")
+AxisMetrics = dict[str, dict[str, float]]  # {axis: {"rms_error": …, "rms_control": …, …}} of one run
 
 # The paper's Tables 3-6 (steady state). Table 3's yaw column is headed "(m)": it is rad.
 # Table 4 is headed "(cm)" although its values are of the size of Table 3's metres; see report.
@@ -43,7 +44,9 @@ PAPER_CONTROL = {
 
 def run_study(vehicle: VehicleConfig, progress=None):
     """Return (results, traces, windows)."""
-    results, traces, windows = {}, {}, {}
+    results: dict[str, dict[str, AxisMetrics]] = {}  # {scenario key: {controller: metrics}}
+    traces: dict[str, dict[str, Trace]] = {}
+    windows: dict[str, list[float]] = {}  # {scenario key: [t_start, t_end]} (s)
     total = len(SCENARIOS) * len(CONTROLLERS)
     n = 0
     for key, name in SCENARIOS.items():
@@ -108,7 +111,7 @@ def run_variants(vehicle: VehicleConfig, progress=None) -> dict:
     noise = NoiseSpec(
         position=0.005, depth=0.005, heading=math.radians(0.05), velocity=0.01, yaw_rate=math.radians(0.05)
     )
-    out = {}
+    out: dict[str, dict[str, dict[str, AxisMetrics]]] = {}  # {variant: {scenario key: {controller: metrics}}}
     for var in VARIANTS:
         out[var] = {}
         for key in ("horizontal", "heave_step"):

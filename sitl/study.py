@@ -93,8 +93,8 @@ def simulate(
     measure = MeasurementModel(scn.sensors, rng)
     ref = scn.reference.make()
     dist = scn.disturbance
-    a_sin, omega, d_const, _ = dist.forces()
-    d_const = np.asarray(d_const)
+    a_sin, omega, const, _ = dist.forces()
+    d_const = np.asarray(const)  # (4,) N: added to the held force each sample
     schedule = [(0.0, Mode.parse(mode))] if mode else [(ph.t, Mode.parse(ph.mode)) for ph in scn.phases]
     if not schedule:
         raise ValueError(f"scenario {scn.name}: give a controller or a phase schedule")

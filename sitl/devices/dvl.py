@@ -73,7 +73,7 @@ class WaterLinkedDvlServer(TcpDeviceServer):
             self._drift = [0.0, 0.0, 0.0]
             self._want_reset = False
         self._advance_drift(t)
-        if self._next_v is None:
+        if self._next_v is None or self._next_p is None:  # both None until the first tick
             self._next_v, self._next_p = t, t
         while self._next_v <= t:
             self._next_v += 1.0 / s.rate_hz
@@ -142,6 +142,7 @@ class WaterLinkedDvlServer(TcpDeviceServer):
         self._drift_t = t
 
     def _position(self, t: float, x: tuple) -> bytes:
+        assert self._origin is not None  # set by tick() before any measurement
         x0, y0, z0, psi0 = self._origin
         c, s_ = math.cos(psi0), math.sin(psi0)
         dx, dy = x[0] - x0, x[1] - y0
