@@ -131,6 +131,7 @@ class Proc:
         self._t.start()
 
     def _read(self) -> None:
+        assert self.p.stdout is not None  # stdout=PIPE
         for line in self.p.stdout:
             self.lines.append(line.rstrip("\n"))
             self._f.write(line)
@@ -307,7 +308,7 @@ def push_gains(gcs, vehicle, scn, log) -> dict:
 
 def fly(gcs, scn, clock, log, vehicle=None, on_armed=None) -> dict:
     """The scenario from the ground station: returns what happened (times are simulated)."""
-    out = {"arm_time": None, "mode_changes": [], "refused": []}
+    out: dict = {"arm_time": None, "mode_changes": [], "refused": []}
     if not gcs.wait_heartbeat(30.0 * SLOW):
         raise RuntimeError(f"no HEARTBEAT from the daemon within {30 * SLOW:g} s")
     phases = list(scn.phases) or []
@@ -395,7 +396,8 @@ def spurious_failsafes(cyc: dict, t_first_fault: float | None) -> list[dict]:
     """Failsafes raised while armed before the scenario's first fault (all, without faults): in
     the SITL nothing but the machine can cause them. Rising edges of the cycle log's
     ``failsafe`` column (names joined by ``|``)."""
-    out, prev = [], set()
+    out: list[dict] = []
+    prev: set[str] = set()
     for t, armed, fs in zip(cyc.get("t", []), cyc.get("armed", []), cyc.get("failsafe_raw", []), strict=False):
         now = {n for n in fs.split("|") if n} if armed > 0 else set()
         if t_first_fault is not None and t >= t_first_fault:
@@ -409,10 +411,10 @@ def read_cycle_log(log_dir: Path) -> dict:
     files = sorted(log_dir.glob("cycles-*.csv"))
     if not files:
         return {}
-    cyc = read_csv(files)
+    cyc: dict = read_csv(files)  # the numeric columns, and the failsafe text column below
     import csv
 
-    raw = []
+    raw: list[str] = []
     for p in files:  # the failsafe column is text
         with open(p, newline="", encoding="utf-8") as fh:
             r = csv.DictReader(fh)

@@ -109,13 +109,13 @@ def _rms(x) -> float | None:
 def estimator_columns(cyc: dict, truth: dict, w: np.ndarray) -> dict:
     """The estimator's and the loop's figures over the cycles ``w`` (a boolean mask)."""
     est_err, trk_err = estimate_errors(cyc, truth)
-    out = {
+    out: dict[str, object] = {
         "rms_force": {a: _rms(cyc[f][w]) if f in cyc else None for a, f in zip(AXES, FORCE, strict=True)},
         "saturated_fraction": float(np.nanmean(cyc["saturated"][w])) if "saturated" in cyc else None,
         "estimate_error": {a: _rms(est_err[w, i]) for i, a in enumerate(AXES)},
         "tracking_error": {a: _rms(trk_err[w, i]) for i, a in enumerate(AXES)},
     }
-    within = {}
+    within: dict[str, float | None] = {}
     for i, (a, sk) in enumerate(zip(AXES, SIGMA, strict=True)):
         if sk not in cyc:
             within[a] = None
