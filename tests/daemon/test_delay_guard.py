@@ -119,6 +119,10 @@ def test_late_readings_widen_omega_and_the_configured_gains_return(vehicle):
     assert late and all(r["omega_v"] > cfg.ismc.omega[1] for r in late)
     assert rows[-1]["widened"] == 0 and rows[-1]["omega_v"] == cfg.ismc.omega[1]
     assert ap.snapshot().extra["delay_guard"]["widenings"] == len(widen)
+    from autopilot.daemon.mavlink.telemetry import estimator_values
+
+    vals = {m.name.decode() if isinstance(m.name, bytes) else m.name: m.value for m in estimator_values(ap.snapshot())}
+    assert vals["dg_wide"] == 0.0 and vals["dg_count"] == len(widen)  # what the GCS sees
 
 
 def test_the_switches_are_bumpless(vehicle):

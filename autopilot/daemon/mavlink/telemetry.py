@@ -325,7 +325,7 @@ DELAY_NAMES = {"dvl": b"dly_dvl", "gyro": b"dly_gyro", "pressure": b"dly_pres"}
 def estimator_values(tel) -> list:
     """NAMED_VALUE_FLOAT: the measured delay per sensor (dly_dvl, dly_gyro, dly_pres: s from the
     measurement to the instant the force computed from it acts) and the estimate's 1σ
-    (sig_x, sig_y, sig_z m, sig_psi rad)."""
+    (sig_x, sig_y, sig_z m, sig_psi rad), and the delay guard's dg_wide and dg_count."""
     t = boot_ms(tel)
     out = [
         M.MAVLink_named_value_float_message(t, DELAY_NAMES[k], float(v))
@@ -334,6 +334,11 @@ def estimator_values(tel) -> list:
     ]
     for name, v in zip((b"sig_x", b"sig_y", b"sig_z", b"sig_psi"), getattr(tel, "sigma_eta", ()), strict=False):
         out.append(M.MAVLink_named_value_float_message(t, name, float(v)))
+    extra = getattr(tel, "extra", None)  # the delay guard: dg_wide 1 while Ω is widened, dg_count widenings
+    guard = extra.get("delay_guard") if isinstance(extra, dict) else None
+    if guard:
+        out.append(M.MAVLink_named_value_float_message(t, b"dg_wide", float(guard["widened"])))
+        out.append(M.MAVLink_named_value_float_message(t, b"dg_count", float(guard["widenings"])))
     return out
 
 
