@@ -131,6 +131,7 @@ class Proc:
         self._t.start()
 
     def _read(self) -> None:
+        assert self.p.stdout is not None  # stdout=PIPE
         for line in self.p.stdout:
             self.lines.append(line.rstrip("\n"))
             self._f.write(line)
@@ -213,16 +214,22 @@ class Watch:
             )
 
 
-def daemon_config(run_dir: Path, ready: dict, gcs_port: int, thruster_tau_s: float = 0.0) -> Path:
+def daemon_config(
+    run_dir: Path, ready: dict, gcs_port: int, thruster_tau_s: float = 0.0, realtime_priority: int = 0
+) -> Path:
     """config/sitl.yaml with this run's paths, the plant's ports and CAN channel, and an extra
     MAVLink endpoint for the scripted ground station (QGC's udpout 14550 stays).
 
     ``thruster_tau_s``: the plant's thruster spin-up (the scenario's ``sitl.escs.spinup_tau_s``,
     s): the daemon is told it as ``control.thruster_tau_s`` (the sampled-loop check's thruster
     lag) and its thruster health accepts a spin-up up to twice it (``rpm_tau_s``), as a vehicle
-    file would say of its own thrusters. 0 (instant thrusters) leaves the file's values."""
+    file would say of its own thrusters. 0 (instant thrusters) leaves the file's values.
+    ``realtime_priority``: the daemon's SCHED_FIFO priority, as the vehicle file gives it (0: the
+    file's normal scheduling; the daemon says so and runs on normally where it may not set it)."""
     data = yaml.safe_load(SITL_CONFIG.read_text())
     d = data["daemon"]
+    if realtime_priority:
+        d["realtime"] = {"priority": int(realtime_priority)}
     if thruster_tau_s > 0.0:
         data.setdefault("control", {})["thruster_tau_s"] = float(thruster_tau_s)
         d["thrusters"].setdefault("options", {})["rpm_tau_s"] = 2.0 * float(thruster_tau_s)
@@ -301,7 +308,7 @@ def push_gains(gcs, vehicle, scn, log) -> dict:
 
 def fly(gcs, scn, clock, log, vehicle=None, on_armed=None) -> dict:
     """The scenario from the ground station: returns what happened (times are simulated)."""
-    out = {"arm_time": None, "mode_changes": [], "refused": []}
+    out: dict = {"arm_time": None, "mode_changes": [], "refused": []}
     if not gcs.wait_heartbeat(30.0 * SLOW):
         raise RuntimeError(f"no HEARTBEAT from the daemon within {30 * SLOW:g} s")
     phases = list(scn.phases) or []
@@ -389,7 +396,8 @@ def spurious_failsafes(cyc: dict, t_first_fault: float | None) -> list[dict]:
     """Failsafes raised while armed before the scenario's first fault (all, without faults): in
     the SITL nothing but the machine can cause them. Rising edges of the cycle log's
     ``failsafe`` column (names joined by ``|``)."""
-    out, prev = [], set()
+    out: list[dict] = []
+    prev: set[str] = set()
     for t, armed, fs in zip(cyc.get("t", []), cyc.get("armed", []), cyc.get("failsafe_raw", []), strict=False):
         now = {n for n in fs.split("|") if n} if armed > 0 else set()
         if t_first_fault is not None and t >= t_first_fault:
@@ -403,10 +411,10 @@ def read_cycle_log(log_dir: Path) -> dict:
     files = sorted(log_dir.glob("cycles-*.csv"))
     if not files:
         return {}
-    cyc = read_csv(files)
+    cyc: dict = read_csv(files)  # the numeric columns, and the failsafe text column below
     import csv
 
-    raw = []
+    raw: list[str] = []
     for p in files:  # the failsafe column is text
         with open(p, newline="", encoding="utf-8") as fh:
             r = csv.DictReader(fh)
@@ -427,8 +435,11 @@ def overruns_before(cyc: dict, t: float | None, since: float | None = None) -> i
     return n - (int(np.nanmax(base)) if base.size else 0)
 
 
-def launch(scn, scenario_arg: str, speedup: float, run_dir: Path, log, extra_plant: tuple = ()):
-    """Start the plant, then the daemon on its endpoints: (plant, daemon, clock, gcs_port, ready)."""
+def launch(
+    scn, scenario_arg: str, speedup: float, run_dir: Path, log, extra_plant: tuple = (), realtime_priority: int = 0
+):
+    """Start the plant, then the daemon on its endpoints: (plant, daemon, clock, gcs_port, ready).
+    ``realtime_priority``: see :func:`daemon_config`."""
     epoch = time.monotonic() + STARTUP_MARGIN
     clock = ScaledClock(speedup, epoch)
     env = dict(
@@ -472,7 +483,7 @@ def launch(scn, scenario_arg: str, speedup: float, run_dir: Path, log, extra_pla
         ready = json.loads(ready_line.split(" ", 2)[2])
         log(f"{can_line}   (scenario {scn.name}, speedup {speedup:g}, run dir {run_dir})")
         gcs_port = free_udp_port()
-        cfg_path = daemon_config(run_dir, ready, gcs_port, scn.sitl.escs.spinup_tau_s)
+        cfg_path = daemon_config(run_dir, ready, gcs_port, scn.sitl.escs.spinup_tau_s, realtime_priority)
         surface_zero(scn, run_dir / "state")
         daemon = Proc(
             "daemon", [sys.executable, "-m", "autopilot", "--config", str(cfg_path)], env, run_dir / "daemon.log"

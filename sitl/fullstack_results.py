@@ -15,6 +15,9 @@ delivered thrusts for a log without probe columns), with the probe's own rms in 
 ``estimate_error`` rms of the daemon's estimate − truth, ``tracking_error`` rms of estimate −
 reference, ``within_3sigma`` the fraction of cycles with |estimate − truth| ≤ 3σ (the filter's
 own σ), ``delay_s`` the measured delay per sensor (p50, p95; s, measurement → force acting).
+Over the whole phase: ``widened_fraction`` the fraction of cycles the delay guard flew a widened
+boundary layer, ``omega_flown`` {axis: the widest ISMC Ω flown, m/s or rad/s} (None in logs
+without the guard's columns).
 
 :func:`gains_statement` is results.json's ``gains``: the set flown and where it departs from
 the paper's Section 5.1 gains as printed (issue 9: a run that does not fly them says so).
@@ -37,6 +40,7 @@ ETA = ("eta_x", "eta_y", "eta_z", "eta_psi")
 SIGMA = ("sigma_x", "sigma_y", "sigma_z", "sigma_psi")
 FORCE = ("F_u", "F_v", "F_w", "F_r")
 DELAYS = {"dvl": "delay_dvl", "gyro": "delay_gyro", "pressure": "delay_pressure"}
+OMEGA = ("omega_u", "omega_v", "omega_w", "omega_r")
 
 
 def read_csv(paths) -> dict[str, np.ndarray]:
@@ -113,13 +117,13 @@ def _rms(x) -> float | None:
 def estimator_columns(cyc: dict, truth: dict, w: np.ndarray) -> dict:
     """The estimator's and the loop's figures over the cycles ``w`` (a boolean mask)."""
     est_err, trk_err = estimate_errors(cyc, truth)
-    out = {
+    out: dict[str, object] = {
         "rms_force": {a: _rms(cyc[f][w]) if f in cyc else None for a, f in zip(AXES, FORCE, strict=True)},
         "saturated_fraction": float(np.nanmean(cyc["saturated"][w])) if "saturated" in cyc else None,
         "estimate_error": {a: _rms(est_err[w, i]) for i, a in enumerate(AXES)},
         "tracking_error": {a: _rms(trk_err[w, i]) for i, a in enumerate(AXES)},
     }
-    within = {}
+    within: dict[str, float | None] = {}
     for i, (a, sk) in enumerate(zip(AXES, SIGMA, strict=True)):
         if sk not in cyc:
             within[a] = None
@@ -136,6 +140,14 @@ def estimator_columns(cyc: dict, truth: dict, w: np.ndarray) -> dict:
             delay[name] = {"p50": float(np.percentile(d, 50)), "p95": float(np.percentile(d, 95))}
     out["delay_s"] = delay
     return out
+
+
+def guard_columns(cyc: dict, w: np.ndarray) -> dict:
+    """The delay guard over the cycles ``w``: the fraction flown widened and the widest Ω."""
+    if "widened" not in cyc or not np.any(w):
+        return {"widened_fraction": None, "omega_flown": None}
+    omega = {a: float(np.nanmax(cyc[c][w])) if c in cyc else None for a, c in zip(AXES, OMEGA, strict=True)}
+    return {"widened_fraction": float(np.nanmean(cyc["widened"][w])), "omega_flown": omega}
 
 
 def _probe_split(cyc: dict, w: np.ndarray) -> tuple[np.ndarray, float] | None:
@@ -190,6 +202,7 @@ def phase_table(cyc: dict, truth: dict, phases: list[Phase]) -> list[dict]:
                 "rms_probe": None if probe is None else probe[1],
                 "samples": int(np.sum(w)),
                 **estimator_columns(cyc, truth, w),
+                **guard_columns(cyc, (t >= ph.t_start) & (t <= ph.t_end)),
             }
         )
     return out
