@@ -38,6 +38,7 @@ from collections import deque
 from autopilot.control.gains import AXES
 from autopilot.control.sampled import validate_sampled
 from autopilot.control.widen import LAWS, guard_delay, widened_omegas, with_omegas
+from autopilot.daemon.prefetch import Prefetch
 from autopilot.errors import ConfigError
 
 WINDOW = 100  # cycles of delay kept per sensor (10 s at 10 Hz)
@@ -48,6 +49,15 @@ GUARD_RESOLUTION = 0.25  # samples: the guard's delay is rounded up to this (≤
 RESTORE_MARGIN = 0.5  # samples of delay the configured gains must have to spare before they return
 RESTORE_S = 3.0  # s (the vehicle's clock) of passing with that margin before they return
 GUARD_WINDOW = 30  # cycles (3 s) the guard's p95 looks back: a late spike at arming passes in seconds
+CACHE_MAX = 4096  # cached verdicts and Ω searches (a gain set's whole table is about 150)
+
+# The verdicts and Ω searches depend only on the gains, the level and the monitor's loop model
+# (its context key): one table per process, shared by every monitor (tests build hundreds) and
+# filled by one worker.
+_VERDICTS: dict[tuple, str] = {}
+_SEARCHES: dict[tuple, tuple] = {}
+_PREFETCHED: set = set()
+_PREFETCH = Prefetch("delay-check")
 
 
 class DelayMonitor:
@@ -59,7 +69,6 @@ class DelayMonitor:
         self.window: dict[str, deque] = {}
         self.measured_s = math.nan  # the delay the last check used (s)
         self._n = 0
-        self._cache: dict[tuple, str] = {}
         self._key: float | None = None
         self._warned: set = set()
         # the delay guard
@@ -71,13 +80,19 @@ class DelayMonitor:
         self.beyond = False  # some axis fails at every Ω up to omega_max
         self.widenings = 0  # times the guard widened Ω (a counter for the GCS)
         self._calm = 0  # consecutive checks the configured gains passed with margin
-        self._guard_cache: dict[tuple, tuple] = {}
+        # both tables, for the gains about to fly, are filled beside the loop (autopilot.daemon.prefetch)
+        self.prefetch = _PREFETCH
+        self._ctx = (self.T, self.rho_max, self.predicted, self.tau_s, self.omega_max)
+        self._last: object = None  # the gains the last update saw (is, not ==: a cheap test per cycle)
         self._flown: tuple | None = None  # (configured gains, omegas, the widened GainSet)
         self._armed = False
         self.seen_s = math.nan  # the delay the guard last judged (s)
 
     def update(self, delays: dict[str, float], gains, armed: bool) -> list[str]:
         """Add one cycle's delays (s per sensor; nan = none yet); returns warnings to raise."""
+        if gains is not self._last:
+            self._last = gains
+            self._prefetch(gains, guard=self.widen)
         if armed != self._armed:  # the guard judges the flight by its own delays, not the start-up's
             self._armed = armed
             self.window.clear()
@@ -91,7 +106,9 @@ class DelayMonitor:
         self._recheck()
         out = self._guard(gains) if self.widen and armed else []
         flying = self.flown(gains)  # widened, the guard's Ω are what is flown (PD+NC is never widened)
-        err = self.error(flying)
+        if flying is not gains:
+            self._prefetch(flying, guard=False)  # its verdicts: from the next check on
+        err = self.error(flying, compute=False)  # not judged yet (new gains): the next check says it
         said = (flying, min(self._key or 0.0, MAX_SAMPLES + RESOLUTION))  # beyond 10 samples: said once
         if armed and err and said not in self._warned:
             self._warned.add(said)
@@ -110,14 +127,45 @@ class DelayMonitor:
     def widened(self) -> bool:
         return self.omegas is not None
 
-    def _needed(self, gains, d: float) -> tuple[dict[str, tuple], tuple[bool, ...]]:
-        """Ω per law and axis the guard needs at ``d`` samples, rounded up (cached)."""
-        key = (gains, math.ceil(d / GUARD_RESOLUTION - 1e-9) * GUARD_RESOLUTION)
-        if key not in self._guard_cache:
-            if len(self._guard_cache) > 256:
-                self._guard_cache.clear()
-            self._guard_cache[key] = widened_omegas(gains, self.T, key[1], self.rho_max, self.omega_max, self.tau_s)
-        return self._guard_cache[key]
+    def _needed(self, gains, d: float) -> tuple[dict[str, tuple], tuple[bool, ...]] | None:
+        """Ω per law and axis the guard needs at ``d`` samples, rounded up, once the worker has
+        searched them (None until then: the cycle never searches)."""
+        return self._search(gains, math.ceil(d / GUARD_RESOLUTION - 1e-9), compute=False)
+
+    def _search(self, gains, k: int, compute: bool = True) -> tuple[dict[str, tuple], tuple[bool, ...]] | None:
+        """:func:`widened_omegas` at ``k`` guard cells (cached; on a miss computed here, or None
+        without ``compute``)."""
+        d = k * GUARD_RESOLUTION
+        key = (self._ctx, gains, d)
+        hit = _SEARCHES.get(key)
+        if hit is None and compute:
+            if len(_SEARCHES) > CACHE_MAX:
+                _SEARCHES.clear()
+            hit = _SEARCHES[key] = widened_omegas(gains, self.T, d, self.rho_max, self.omega_max, self.tau_s)
+        return hit
+
+    def _prefetch(self, gains, guard: bool) -> None:
+        """Have the worker fill both tables for ``gains`` at every level the cycle may ask for: the
+        check's (every ``RESOLUTION`` up to ``MAX_SAMPLES``) and, with ``guard``, the Ω search's
+        (every ``GUARD_RESOLUTION`` up to the configured delay + ``MAX_SAMPLES`` + the restore
+        margin)."""
+        job = (self._ctx, gains, guard)
+        if job in _PREFETCHED:
+            return
+        if len(_PREFETCHED) > 64:
+            _PREFETCHED.clear()
+        _PREFETCHED.add(job)
+        n_check = math.ceil(MAX_SAMPLES / RESOLUTION - 1e-9)
+        n_guard = math.ceil((self.base + MAX_SAMPLES + RESTORE_MARGIN) / GUARD_RESOLUTION - 1e-9) if guard else -1
+
+        def fill() -> None:
+            for k in range(max(n_check, n_guard) + 1):
+                if k <= n_check:
+                    self._verdict(gains, k)
+                if k <= n_guard:
+                    self._search(gains, k)
+
+        self.prefetch.submit(fill)
 
     def _guard(self, gains) -> list[str]:
         if self._key is None:
@@ -128,7 +176,10 @@ class DelayMonitor:
         seen_s = self.seen_s = min(recent) if self.predicted else max(recent)
         d_meas = min(seen_s / self.T, MAX_SAMPLES)
         d = guard_delay(d_meas, predicted=self.predicted, trust=self.trust, base=self.base)
-        need, beyond = self._needed(gains, d)
+        found = self._needed(gains, d)
+        if found is None:
+            return []  # the worker has not searched this delay yet: the next check acts
+        need, beyond = found
         configured = {name: getattr(gains, name).omega for name in LAWS}
         self.beyond = any(beyond)
         dtxt = f"{seen_s * 1e3:.0f} ms ({d:.1f} samples checked)"
@@ -151,8 +202,10 @@ class DelayMonitor:
         if self.omegas is None:
             return []
         d_calm = guard_delay(d_meas + RESTORE_MARGIN, predicted=self.predicted, trust=self.trust, base=self.base)
-        calm, _ = self._needed(gains, d_calm)
-        self._calm = self._calm + 1 if calm == configured else 0
+        calm = self._needed(gains, d_calm)
+        if calm is None:
+            return []
+        self._calm = self._calm + 1 if calm[0] == configured else 0
         if self._calm * CHECK_EVERY * self.T < RESTORE_S - 1e-9:
             return []
         self.omegas, self._calm = None, 0
@@ -177,25 +230,36 @@ class DelayMonitor:
         self.measured_s = max(p95)
         self._key = math.ceil(self.measured_s / self.T / RESOLUTION - 1e-9) * RESOLUTION
 
-    def error(self, gains) -> str:
+    def error(self, gains, compute: bool = True) -> str:
         """Why ``gains`` fail the check at the measured delay ("" when they pass or nothing is
-        measured yet)."""
+        measured yet). ``compute=False``: "" too when the worker has not judged them there yet
+        (in flight the warning may wait a check; the cycle must not)."""
         if self._key is None:
             return ""
         if self._key > MAX_SAMPLES:
             return f"measured delay {self.measured_s:.2f} s is beyond {MAX_SAMPLES:g} samples"
-        ck = (gains, self._key)
-        if ck not in self._cache:
+        why = self._verdict(gains, round(self._key / RESOLUTION), compute)
+        if not why:
+            return ""
+        what = "with the predictor, " if self.predicted else ""
+        return f"{what}measured delay {self.measured_s * 1e3:.0f} ms ({self._key:.1f} samples): {why}"
+
+    def _verdict(self, gains, k: int, compute: bool = True) -> str | None:
+        """Why ``gains`` fail the sampled-loop check at ``k`` check cells ("" when they pass);
+        cached; on a miss computed here, or None without ``compute``."""
+        d = k * RESOLUTION
+        key = (self._ctx, gains, d)
+        why = _VERDICTS.get(key)
+        if why is None and compute:
             try:
-                validate_sampled(gains, self.T, self._key, self.rho_max, predicted=self.predicted, tau_s=self.tau_s)
-                self._cache[ck] = ""
+                validate_sampled(gains, self.T, d, self.rho_max, predicted=self.predicted, tau_s=self.tau_s)
+                why = ""
             except ConfigError as exc:
-                what = "with the predictor, " if self.predicted else ""
-                d = f"{self.measured_s * 1e3:.0f} ms ({self._key:.1f} samples)"
-                self._cache[ck] = f"{what}measured delay {d}: {exc}"
-            if len(self._cache) > 256:
-                self._cache.clear()
-        return self._cache[ck]
+                why = str(exc)
+            if len(_VERDICTS) > CACHE_MAX:
+                _VERDICTS.clear()
+            _VERDICTS[key] = why
+        return why
 
 
 def _percentile(xs: list[float], q: float) -> float:

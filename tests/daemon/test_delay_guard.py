@@ -187,3 +187,40 @@ def test_a_delay_beyond_the_model_is_said_once_not_at_every_check(vehicle):
     for d in np.linspace(1.8, 1.1, 12 * CHECK_EVERY):
         out += m.update({"pressure": float(d), "gyro": 0.02}, gains, armed=True)
     assert len([w for w in out if "beyond" in w]) == 1, out
+
+
+def test_the_check_and_the_search_run_beside_the_loop_not_in_its_cycles(vehicle, monkeypatch):
+    """Each delay level's check (eigenvalues of the loop with the predictor) and Ω search take
+    1-15 ms: inside a cycle, an overrun at 10x. The monitor has a worker fill both tables for
+    the gains it will fly; the cycles then find them cached, at every delay."""
+    import threading
+
+    from autopilot.daemon import delay
+
+    monkeypatch.setattr(delay._PREFETCH, "inline", False)  # the worker, as in the daemon
+    callers = []
+    for name in ("validate_sampled", "widened_omegas"):
+        real = getattr(delay, name)
+        monkeypatch.setattr(
+            delay, name, lambda *a, _real=real, **k: callers.append(threading.current_thread().name) or _real(*a, **k)
+        )
+    control = replace(vehicle.control, thruster_tau_s=0.0123)  # a loop model no other test filled
+    m = DelayMonitor(control)
+    gains = control.gains
+    m.update({"gyro": 0.01}, gains, armed=False)  # the first sight of the gains submits their table
+    assert m.prefetch.wait(60.0)
+    assert callers and set(callers) == {"delay-check"}
+    n = len(callers)
+    for d in np.linspace(0.0, 1.2, 40 * CHECK_EVERY):  # every level, armed: the guard widens and restores
+        m.update({"gyro": float(d), "dvl": float(d) + 0.1}, gains, armed=True)
+        assert m.error(gains) == m.error(gains)
+    assert m.widenings >= 1
+    assert "MainThread" not in callers[n:]  # widened sets too: the worker judges them when they first fly
+    m2 = DelayMonitor(control)  # another daemon in the same process: the tables are shared
+    m2.update({"gyro": 0.01}, gains, armed=False)
+    assert m2.prefetch.wait(60.0)
+    before = len(callers)
+    for d in np.linspace(0.0, 1.2, 40 * CHECK_EVERY):
+        m2.update({"gyro": float(d)}, gains, armed=False)
+        m2.error(gains)
+    assert len(callers) == before
