@@ -64,7 +64,6 @@ failure doubles its rejoin time (no flapping).
 from __future__ import annotations
 
 import math
-import warnings
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -331,8 +330,9 @@ class HealthMonitor:
             noise = np.zeros(len(rows))
             # near the best of the siblings' average residual, or of their newest statuses' (a plant
             # that falls behind shows there at once)
-            with np.errstate(invalid="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: no history yet
+            # np.fmin/fmax.reduce: what np.nanmin/nanmax compute for an array, without their wrapper
+            # and its all-NaN warning (rows with no history yet), so no catch_warnings per cycle
+            with np.errstate(invalid="ignore"):
                 avg_sum = self._resid_avg[judged].sum(axis=0)
                 self._lag = self._shortest_lag(avg_sum, n_all, delta)
                 for total, own in (
@@ -340,7 +340,7 @@ class HealthMonitor:
                     (self._resid[judged].sum(axis=0), self._resid[rows]),
                 ):
                     sib = total[None, :] - np.where(mine_in, own, 0.0)
-                    best = np.nanmin(sib, axis=1)
+                    best = np.fmin.reduce(sib, axis=1)
                     accepted |= sib <= (best[:, None] + tol)
                     noise = np.fmax(noise, best / n)
             mine = np.where(accepted & ~np.isnan(self._resid[rows]), self._resid[rows], np.inf).min(axis=1)
@@ -374,8 +374,8 @@ class HealthMonitor:
         if not np.isfinite(total).any():
             return 0.0
         tol = n * LAG_ACCEPT * self.limits.max_rpm
-        best = float(np.nanmin(total))
-        if not np.nanmax(total) > best + tol:
+        best = float(np.fmin.reduce(total))
+        if not np.fmax.reduce(total) > best + tol:
             return 0.0
         return (int(np.flatnonzero(total <= best + tol)[0]) + 1) * delta
 

@@ -456,3 +456,35 @@ def test_one_status_off_at_the_siblings_delay_is_no_failure(min_timeout):
 
     for t, h in _fly(Glitch([0.1] * 8, lambda t: 0.1), _sweep, 8.0, min_timeout):
         assert all(x.ok for x in h), (t, h)
+
+
+def test_fmin_reduce_is_nanmin_on_the_lag_checks_arrays():
+    """The rpm lag check takes np.fmin/fmax.reduce for np.nanmin/nanmax (no warnings filter per
+    cycle): the same values, also on rows with no history yet (all NaN) and on empty histories."""
+    import warnings
+
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        a = rng.uniform(0.0, 4000.0, size=(rng.integers(1, 9), 40))
+        a[rng.random(a.shape) < 0.4] = np.nan
+        a[rng.random(a.shape[0]) < 0.3] = np.nan  # whole rows without history
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            want_min, want_max = np.nanmin(a, axis=1), np.nanmax(a, axis=1)
+            want_all = np.nanmin(a)
+        np.testing.assert_array_equal(np.fmin.reduce(a, axis=1), want_min)
+        np.testing.assert_array_equal(np.fmax.reduce(a, axis=1), want_max)
+        np.testing.assert_array_equal(np.fmin.reduce(a, axis=None), want_all)
+
+
+def test_the_rpm_lag_check_warns_nothing_before_any_history():
+    """Without the warnings filter, the all-NaN rows of the first statuses raise no RuntimeWarning."""
+    import warnings
+
+    m = HealthMonitor(8, LIM)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        h, _ = run(m, 0.0, 3.0, lambda t: good(t, 0.5 * math.sin(t)), u=0.0)
+    assert all(x.ok for x in h[1:])
