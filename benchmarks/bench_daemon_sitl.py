@@ -106,6 +106,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--py-spy", metavar="FILE", help="also record a py-spy profile of the daemon into FILE")
+    ap.add_argument("--py-spy-rate", type=int, default=200, help="py-spy samples per second (default 200)")
     a = ap.parse_args()
     from pymavlink import mavutil
 
@@ -151,7 +152,7 @@ def main() -> None:
                     "--format",
                     "raw",
                     "--rate",
-                    "200",
+                    str(a.py_spy_rate),
                     "--nonblocking",
                     "-o",
                     a.py_spy,

@@ -88,6 +88,7 @@ FOLLOW_MIN = 0.08  # of max_rpm: the smallest residual judged (304 rpm of 3800)
 FOLLOW_NOISE = 4.0  # ... and at least this many times the siblings' mean residual
 FOLLOW_SIBLINGS = 3  # judged siblings needed to judge a rotor against them
 FOLLOW_STATUSES = 2  # consecutive statuses off at the siblings' delay: the rpm lag check's debounce
+_CELLS = np.arange(LAG_CELLS)  # the candidate delays in cells (built once: the check runs every cycle)
 
 
 @dataclass(frozen=True, slots=True)
@@ -189,6 +190,7 @@ class HealthMonitor:
             self._lag_reset()
         tracks = self._tracks
         new = []
+        keep = max(timeout, FROZEN_SPAN_S) + LAG_CELLS * delta
         for i, tr in enumerate(tracks):
             u = float(commands[i]) if i < len(commands) else 0.0
             dt = 0.0 if tr.t_last is None else max(0.0, now - tr.t_last)
@@ -196,7 +198,7 @@ class HealthMonitor:
             a = 1.0 if lim.rpm_tau_s <= 0 else 1.0 - math.exp(-dt / lim.rpm_tau_s)
             tr.rpm_command = lim.max_rpm * u
             tr.rpm_expected += (tr.rpm_command - tr.rpm_expected) * a
-            self._remember(now, tr, max(timeout, FROZEN_SPAN_S) + LAG_CELLS * delta)
+            self._remember(now, tr, keep)
             if self._count(status[i], tr, timeout):
                 new.append(i)
         if lim.max_rpm > 0:
@@ -299,7 +301,7 @@ class HealthMonitor:
         """Off-band residual of the new statuses ``sts`` of rotors ``rows`` at every candidate
         delay (NaN where no history), and its running average."""
         r = LAG_CELLS + 4
-        ms = np.array([math.floor(st.t / delta) for st in sts])[:, None] - np.arange(LAG_CELLS)
+        ms = np.array([math.floor(st.t / delta) for st in sts])[:, None] - _CELLS
         k = ms % r  # a cell holds the band in force at its start and every later one in it
         rpm = np.array([float(st.rpm) for st in sts])[:, None]
         ix = np.array(rows)[:, None]
@@ -328,6 +330,7 @@ class HealthMonitor:
             tol = (n * LAG_ACCEPT * lim.max_rpm)[:, None]
             accepted = np.zeros((len(rows), LAG_CELLS), dtype=bool)
             noise = np.zeros(len(rows))
+            own_resid = self._resid[rows]
             # near the best of the siblings' average residual, or of their newest statuses' (a plant
             # that falls behind shows there at once)
             # np.fmin/fmax.reduce: what np.nanmin/nanmax compute for an array, without their wrapper
@@ -337,21 +340,21 @@ class HealthMonitor:
                 self._lag = self._shortest_lag(avg_sum, n_all, delta)
                 for total, own in (
                     (avg_sum, self._resid_avg[rows]),
-                    (self._resid[judged].sum(axis=0), self._resid[rows]),
+                    (self._resid[judged].sum(axis=0), own_resid),
                 ):
                     sib = total[None, :] - np.where(mine_in, own, 0.0)
                     best = np.fmin.reduce(sib, axis=1)
                     accepted |= sib <= (best[:, None] + tol)
                     noise = np.fmax(noise, best / n)
-            mine = np.where(accepted & ~np.isnan(self._resid[rows]), self._resid[rows], np.inf).min(axis=1)
+            mine = np.where(accepted & ~np.isnan(own_resid), own_resid, np.inf).min(axis=1)
             ratio = np.where(
                 np.isfinite(mine) & (n >= FOLLOW_SIBLINGS),
                 mine / np.fmax(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise),
                 0.0,
             )
-            for j, i in enumerate(rows):
+            for j, (i, r_j) in enumerate(zip(rows, ratio.tolist(), strict=True)):
                 q = tracks[i].offs
-                q.append(float(ratio[j]))
+                q.append(r_j)
                 last = list(q)
                 if len(last) < FOLLOW_STATUSES or min(last) <= 1.0:
                     continue
