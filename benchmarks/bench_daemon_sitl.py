@@ -8,7 +8,10 @@ then samples the daemon's /proc/PID/stat (utime + stime), its context switches a
 checks it is still armed at the end; then the armed cycles' compute_ms from the daemon's cycle
 log. Prints the machine's load average so a figure taken on a busy machine is read as such.
 ``--py-spy FILE`` also records where the daemon spends its time (py-spy ``--format raw``,
-collapsed stacks). Target (issue 13): < 2 % of one core, RSS < 60 MB.
+collapsed stacks; py-spy counts a thread that waits for a core as busy, so on a loaded machine
+its split is of wall time). ``--callbacks FILE`` writes the event loop's CPU per callback over
+the window instead (thread CPU time, see ``benchmarks/loopcpu/sitecustomize.py``).
+Target (issue 13): < 2 % of one core, RSS < 60 MB.
 Not a test.
 """
 
@@ -94,6 +97,17 @@ def cycle_log_summary(log_dir: Path) -> str:
     return f"cycle log: {len(ms)} armed cycles, compute_ms p10 {p10:.2f}, p50 {p50:.2f}, p99 {p99:.2f} (wall clock)"
 
 
+def callback_env(path: str | None) -> dict[str, str]:
+    """The environment that makes the daemon account its event loop's CPU per callback."""
+    if not path:
+        return {}
+    here = str(Path(__file__).resolve().parent / "loopcpu")
+    return {
+        "AUV_BENCH_LOOP_CPU": str(Path(path).resolve()),
+        "PYTHONPATH": os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p),
+    }
+
+
 class _WallClock:
     speedup = 1.0
 
@@ -107,6 +121,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--py-spy", metavar="FILE", help="also record a py-spy profile of the daemon into FILE")
     ap.add_argument("--py-spy-rate", type=int, default=200, help="py-spy samples per second (default 200)")
+    ap.add_argument("--callbacks", metavar="FILE", help="also write the event loop's CPU per callback into FILE")
     a = ap.parse_args()
     from pymavlink import mavutil
 
@@ -121,7 +136,7 @@ def main() -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
-        env=dict(os.environ, AUV_SITL_MAVLINK_PORT=port),
+        env=dict(os.environ, AUV_SITL_MAVLINK_PORT=port, **callback_env(a.callbacks)),
     )
     spy = None
     try:
@@ -160,6 +175,8 @@ def main() -> None:
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
             )
+        if a.callbacks:
+            os.kill(pid, signal.SIGUSR1)  # the callbacks' window starts with ours
         c0, s0, w0, t0 = cpu_seconds(pid), switches(pid), time.monotonic(), thread_cpu(pid)
         rss = []
         end = w0 + a.seconds
@@ -167,6 +184,8 @@ def main() -> None:
             rss.append(proc_status(pid, "VmRSS") / 1024)
             gcs.pump(1.0)
         wall = time.monotonic() - w0
+        if a.callbacks:
+            os.kill(pid, signal.SIGUSR2)
         cpu = (cpu_seconds(pid) - c0) / wall
         threads = thread_summary(pid, t0, thread_cpu(pid), wall)
         wakeups = (switches(pid) - s0) / wall
