@@ -26,6 +26,8 @@ import time
 from collections import deque
 from pathlib import Path
 
+import numpy as np
+
 from autopilot.daemon.rotation import Rotation
 
 COLUMNS = (
@@ -44,11 +46,15 @@ COLUMNS = (
 
 RETRY_S = 5.0  # s between attempts to open a new file after the disk failed
 _QUOTE = frozenset(',"\r\n')
+_FLOATS = frozenset((float, np.float64))
 
 
 def csv_line(row) -> str:
     """One row as the line :func:`csv.writer` writes for it (floats as ``.6g``, ``\r\n`` end)."""
-    return ",".join([_field(x) for x in row]) + "\r\n"
+    # the floats (numpy's too) and ints, most of a row, without a call each (what _field gives them)
+    return (
+        ",".join([f"{x:.6g}" if type(x) in _FLOATS else str(x) if type(x) is int else _field(x) for x in row]) + "\r\n"
+    )
 
 
 def _field(x) -> str:

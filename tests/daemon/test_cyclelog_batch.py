@@ -56,6 +56,7 @@ def test_a_line_is_what_csv_writer_wrote_for_the_row():
         (0.1, 3, 1, "", 1e-9, -2.5e12, math.nan, math.inf, np.float64(0.3333333333), np.int64(7), True, None),
         (12.0, 0, 0, "pressure_stale|dvl_lost", 123456.789, 0.0, -0.0),
         ("a,b", 'say "hi"', "two\nlines", "cr\r", 1.5),
+        tuple(np.linspace(-1e6, 1e-7, 40)) + (np.float64(math.nan), -np.float64(math.inf), 2**40, np.float32(0.1)),
     ]
     for row in rows:
         assert csv_line(row) == _old_line(row)
