@@ -64,7 +64,6 @@ failure doubles its rejoin time (no flapping).
 from __future__ import annotations
 
 import math
-import warnings
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -93,6 +92,7 @@ FAST_FROZEN_SPAN_S = 0.25  # s: the frozen check's window at the siblings' delay
 FAST_FROZEN_STATUSES = 3  # statuses over it, at least
 FAST_FROZEN_MIN = 0.05  # of max_rpm: the command and the slowest accepted rotor must sweep this much
 FAST_FROZEN_TOL = 0.005  # of max_rpm (19 rpm of 3800): the most its rpm may move over that window (frozen)
+_CELLS = np.arange(LAG_CELLS)  # the candidate delays in cells (built once: the check runs every cycle)
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,6 +196,7 @@ class HealthMonitor:
             self._lag_reset()
         tracks = self._tracks
         new = []
+        keep = max(timeout, FROZEN_SPAN_S) + LAG_CELLS * delta
         for i, tr in enumerate(tracks):
             u = float(commands[i]) if i < len(commands) else 0.0
             dt = 0.0 if tr.t_last is None else max(0.0, now - tr.t_last)
@@ -203,7 +204,7 @@ class HealthMonitor:
             a = 1.0 if lim.rpm_tau_s <= 0 else 1.0 - math.exp(-dt / lim.rpm_tau_s)
             tr.rpm_command = lim.max_rpm * u
             tr.rpm_expected += (tr.rpm_command - tr.rpm_expected) * a
-            self._remember(now, tr, max(timeout, FROZEN_SPAN_S) + LAG_CELLS * delta)
+            self._remember(now, tr, keep)
             if self._count(status[i], tr, timeout):
                 new.append(i)
         if lim.max_rpm > 0:
@@ -307,7 +308,7 @@ class HealthMonitor:
         """Off-band residual of the new statuses ``sts`` of rotors ``rows`` at every candidate
         delay (NaN where no history), and its running average."""
         r = LAG_CELLS + 4
-        ms = np.array([math.floor(st.t / delta) for st in sts])[:, None] - np.arange(LAG_CELLS)
+        ms = np.array([math.floor(st.t / delta) for st in sts])[:, None] - _CELLS
         k = ms % r  # a cell holds the band in force at its start and every later one in it
         rpm = np.array([float(st.rpm) for st in sts])[:, None]
         ix = np.array(rows)[:, None]
@@ -336,21 +337,23 @@ class HealthMonitor:
             tol = (n * LAG_ACCEPT * lim.max_rpm)[:, None]
             accepted = np.zeros((len(rows), LAG_CELLS), dtype=bool)
             noise = np.zeros(len(rows))
+            own_resid = self._resid[rows]
             # near the best of the siblings' average residual, or of their newest statuses' (a plant
             # that falls behind shows there at once)
-            with np.errstate(invalid="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: no history yet
+            # np.fmin/fmax.reduce: what np.nanmin/nanmax compute for an array, without their wrapper
+            # and its all-NaN warning (rows with no history yet), so no catch_warnings per cycle
+            with np.errstate(invalid="ignore"):
                 avg_sum = self._resid_avg[judged].sum(axis=0)
                 self._lag = self._shortest_lag(avg_sum, n_all, delta)
                 for total, own in (
                     (avg_sum, self._resid_avg[rows]),
-                    (self._resid[judged].sum(axis=0), self._resid[rows]),
+                    (self._resid[judged].sum(axis=0), own_resid),
                 ):
                     sib = total[None, :] - np.where(mine_in, own, 0.0)
-                    best = np.nanmin(sib, axis=1)
+                    best = np.fmin.reduce(sib, axis=1)
                     accepted |= sib <= (best[:, None] + tol)
                     noise = np.fmax(noise, best / n)
-            mine = np.where(accepted & ~np.isnan(self._resid[rows]), self._resid[rows], np.inf).min(axis=1)
+            mine = np.where(accepted & ~np.isnan(own_resid), own_resid, np.inf).min(axis=1)
             ratio = np.where(
                 np.isfinite(mine) & (n >= FOLLOW_SIBLINGS),
                 mine / np.fmax(FOLLOW_MIN * lim.max_rpm, FOLLOW_NOISE * noise),
@@ -358,7 +361,7 @@ class HealthMonitor:
             )
             # per rotor, its newest status's best residual at delays up to each cell (NaN: no history)
             best_upto = np.minimum.accumulate(np.nan_to_num(self._resid, nan=np.inf), axis=1)
-            for j, i in enumerate(rows):
+            for j, (i, r_j) in enumerate(zip(rows, ratio.tolist(), strict=True)):
                 d = self._sibling_delay(accepted[j], n[j], delta)
                 if d is not None:  # their newest statuses must fit it too (a plant falling behind does not)
                     fit = best_upto[:, round(d / delta) - 1]
@@ -368,7 +371,7 @@ class HealthMonitor:
                         d = None
                 tracks[i].sib_delay = d
                 q = tracks[i].offs
-                q.append(float(ratio[j]))
+                q.append(r_j)
                 last = list(q)
                 if len(last) < FOLLOW_STATUSES or min(last) <= 1.0:
                     continue
@@ -404,8 +407,8 @@ class HealthMonitor:
         if not np.isfinite(total).any():
             return 0.0
         tol = n * LAG_ACCEPT * self.limits.max_rpm
-        best = float(np.nanmin(total))
-        if not np.nanmax(total) > best + tol:
+        best = float(np.fmin.reduce(total))
+        if not np.fmax.reduce(total) > best + tol:
             return 0.0
         return (int(np.flatnonzero(total <= best + tol)[0]) + 1) * delta
 
