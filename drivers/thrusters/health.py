@@ -52,6 +52,14 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   at a delay longer than ``L`` (a plant far behind the clock), the band and frozen checks take
   that delay as their ``L``: the shortest one their average residual fits (a periodic command
   fits again a period later).
+  Part of it, the fast frozen check, is judged at the siblings' measured delay ``d`` (the end of
+  the first run of delays they accept, when their newest statuses fit it too) instead of the
+  floored ``L``. Over its statuses of ``[t − d − FAST_FROZEN_SPAN_S, t]`` (at least
+  ``FAST_FROZEN_STATUSES``), a rotor whose rpm moves at most ``FAST_FROZEN_TOL·max_rpm`` while the
+  commands sent since its oldest status and the expected speed both sweep ``FAST_FROZEN_MIN·max_rpm``
+  fails at once. This holds only while at least ``FOLLOW_SIBLINGS`` healthy siblings moved
+  between each pair of its statuses: a stale plant or reader freezes them all together. A stuck
+  ESC reports the same rpm, and the null-space probe (or the law) keeps its command moving.
 
 A thruster fails when it has been bad for ``fault_time_s`` (silence counts at once: its timeout
 or its missing periods are its debounce; so does the rpm lag check once ``FOLLOW_STATUSES``
