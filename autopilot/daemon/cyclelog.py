@@ -45,6 +45,7 @@ COLUMNS = (
     + ["delay_dvl", "delay_gyro", "delay_pressure"]
     + ["widened"]
     + [f"omega_{a}" for a in ("u", "v", "w", "r")]
+    + [f"probe{i}" for i in range(1, 9)]  # N: the null-space probe inside thrust1..8 (demand = thrust − probe)
 )
 
 RETRY_S = 5.0  # s between attempts to open a new file after the disk failed
