@@ -227,7 +227,9 @@ class Autopilot:
             out["thruster_bus"] = bool(th.is_open and th.bus_ok)
         return out
 
-    def prearm_failures(self, now: float, fresh: dict[str, bool]) -> list[str]:
+    def prearm_failures(self, now: float, fresh: dict[str, bool], judge: bool = True) -> list[str]:
+        """Why arming would be refused now. ``judge=False`` (the per-cycle snapshot): a sampled-loop
+        verdict the delay monitor's worker has not reached yet is not computed in the cycle."""
         fails = [f"{k} not fresh" for k in self.safety_cfg.arm_requires_fresh if not fresh.get(k, False)]
         if self.thrusters is None or not self.thrusters.is_open:
             fails.append("CAN bus not open")
@@ -241,8 +243,8 @@ class Autopilot:
             fails.append(self.estimator.zero.refusal)
         if self._gains_error:
             fails.append(f"gains invalid: {self._gains_error}")
-        elif self.delay.error(self.gains):
-            fails.append(f"gains at the measured delay: {self.delay.error(self.gains)}")
+        elif why := self.delay.error(self.gains, compute=judge):
+            fails.append(f"gains at the measured delay: {why}")
         return fails
 
     def _check_gains(self, gains: GainSet) -> str:
@@ -417,7 +419,7 @@ class Autopilot:
                 log.exception("zero thrust failed")
 
     def _record(self, now, est, eta_r, s, F, u, saturated, fresh) -> None:
-        prearm = self.prearm_failures(now, fresh) if not self.safety.armed else []
+        prearm = self.prearm_failures(now, fresh, judge=False) if not self.safety.armed else []
         self._snapshot = self._make_snapshot(now, est, eta_r, s, F, u, saturated, fresh, prearm)
         if self.cycle_log is not None:
             self._report_log_problem()

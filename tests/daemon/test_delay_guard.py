@@ -224,3 +224,20 @@ def test_the_check_and_the_search_run_beside_the_loop_not_in_its_cycles(vehicle,
         m2.update({"gyro": float(d)}, gains, armed=False)
         m2.error(gains)
     assert len(callers) == before
+
+
+def test_the_snapshot_s_pre_arm_list_does_not_judge_in_the_cycle(vehicle, monkeypatch):
+    """The per-cycle snapshot asks the pre-arm list every cycle while disarmed; an unjudged
+    delay level is left to the worker there (compute=False), and only an arm request judges it
+    at once, so arming never flies unjudged gains."""
+    from autopilot.daemon import delay
+
+    monkeypatch.setattr(delay._PREFETCH, "inline", False)
+    monkeypatch.setattr(delay._PREFETCH, "submit", lambda job: None)  # a worker that never gets there
+    control = replace(vehicle.control, predictor=False, thruster_tau_s=0.0321)
+    m = DelayMonitor(control)
+    for _ in range(CHECK_EVERY):
+        m.update({"dvl": 0.25}, control.gains, armed=False)  # 2.5 samples: the configured gains fail
+    assert m.error(control.gains, compute=False) == ""  # not judged yet: nothing computed in the cycle
+    assert "measured delay 250 ms" in m.error(control.gains)  # the arm request's judgement
+    assert m.error(control.gains, compute=False) == m.error(control.gains)  # and now it is known
