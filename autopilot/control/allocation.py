@@ -53,6 +53,20 @@ def cyclops_B(d_c: float, theta_c: float) -> np.ndarray:
     )
 
 
+def without_thrusters(obj, failed, make):
+    """``obj`` (anything with an ``active`` mask and a ``_variants`` cache) rebuilt by
+    ``make(active)`` without the thrusters ``failed`` (indices); ``obj`` itself when none
+    failed; one variant per set of failed thrusters, cached."""
+    key = tuple(sorted({int(i) for i in failed}))
+    if not key:
+        return obj
+    if key not in obj._variants:
+        active = obj.active.copy()
+        active[list(key)] = False
+        obj._variants[key] = make(active)
+    return obj._variants[key]
+
+
 def weighted_pinv(B: np.ndarray, W: np.ndarray) -> np.ndarray:
     """B† = W⁻¹ Bᵀ (B W⁻¹ Bᵀ)⁻¹, eq (32)."""
     W_inv = np.linalg.inv(W)
@@ -183,14 +197,7 @@ class Allocator:
 
     def without(self, failed) -> Allocator:
         """The allocation re-solved without the thrusters in ``failed`` (indices); cached."""
-        key = tuple(sorted({int(i) for i in failed}))
-        if not key:
-            return self
-        if key not in self._variants:
-            active = self.active.copy()
-            active[list(key)] = False
-            self._variants[key] = Allocator(self.B, self.W, self.u_max, self.u_rev, active)
-        return self._variants[key]
+        return without_thrusters(self, failed, lambda active: Allocator(self.B, self.W, self.u_max, self.u_rev, active))
 
     def lost_dofs(self) -> tuple[str, ...]:
         """Names of the DOFs the active thrusters can no longer command."""

@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 
+from autopilot.control.allocation import without_thrusters
 from autopilot.errors import AllocationError
 
 
@@ -162,11 +163,6 @@ class NullProbe:
 
     def without(self, failed) -> NullProbe:
         """The probe for the same B without the thrusters ``failed`` (indices); cached."""
-        key = tuple(sorted({int(i) for i in failed}))
-        if not key:
-            return self
-        if key not in self._variants:
-            active = self.active.copy()
-            active[list(key)] = False
-            self._variants[key] = NullProbe(self.B, self.amplitude_N, self.freq_hz, self.period, active)
-        return self._variants[key]
+        return without_thrusters(
+            self, failed, lambda active: NullProbe(self.B, self.amplitude_N, self.freq_hz, self.period, active)
+        )
