@@ -37,6 +37,11 @@ allocation:               # eqs (31)-(33)
   theta_c_deg: 115.5      # deg, Table 2
   weights: [1, 1, 1, 1, 1, 1, 1, 1]   # W = I (Section 3.3)
   thrust_limit: 50.0      # N per thruster (Section 4)
+  # Null-space probe (autopilot.control.probe): a square-wave dither along null(B), 0 disables.
+  # Off, as in the SITL (docs/thruster-probe.md); before enabling it, check that the surge pair
+  # really makes no yaw moment (u1 - u2 is a null direction of eq 33 only if it does not).
+  probe_N: 0.0            # N per null direction
+  probe_hz: 2.5           # Hz (a half-period of 2 control samples at 0.1 s)
 
 control:
   period: 0.1             # s, T of Section 4
