@@ -60,9 +60,14 @@ def test_thruster_fault_is_reallocated_and_station_kept(tmp_path, scenario):
     # measured 0.61-1.1 s at 10x, as soon as the command left the stuck speed); under a command chattering
     # around the stuck speed only once its rpm stays flat while the command moves (the latency window,
     # ESC_FLOOR_REAL = 0.1 s real on a sped-up clock, + 0.5 s + fault_time; measured 1.9 s at 10x once)
+    # The health check judges the statuses the daemon has read: a daemon that reads late (both
+    # cores busy: the FOG, whose own latency is 2 ms, read 0.40 s late at p95 in a loaded run with
+    # 265 overruns, and a dead heave ESC was failed at 0.97 s) detects that much later. The bound
+    # adds the flight's own read lateness, the FOG's p95 delay; on an idle machine that is ~0.03 s.
+    late = max(p["delay_s"]["gyro"]["p95"] for p in res["phases"] if "gyro" in p.get("delay_s", {}))
     if f["fault"] == "thruster_stuck":
-        bound = max(0.3, 0.1 * SPEEDUP) + 2.5
+        bound = max(0.3, 0.1 * SPEEDUP) + 2.5 + late
     else:
-        bound = 0.8
-    assert f["detection_time"] < bound, f
+        bound = 0.8 + late
+    assert f["detection_time"] < bound, (f, late)
     assert f["within_3x_pre_fault_rms"], f["truth_error"]
