@@ -53,10 +53,10 @@ CACHE_MAX = 4096  # cached verdicts and Ω searches (a gain set's whole table is
 
 # The verdicts and Ω searches depend only on the gains, the level and the monitor's loop model
 # (its context key): one table per process, shared by every monitor (tests build hundreds) and
-# filled by one worker.
+# filled by one worker, a level at a time.
 _VERDICTS: dict[tuple, str] = {}
 _SEARCHES: dict[tuple, tuple] = {}
-_PREFETCHED: set = set()
+_PENDING: set = set()  # levels asked of the worker and not done yet
 _PREFETCH = Prefetch("delay-check")
 
 
@@ -80,19 +80,15 @@ class DelayMonitor:
         self.beyond = False  # some axis fails at every Ω up to omega_max
         self.widenings = 0  # times the guard widened Ω (a counter for the GCS)
         self._calm = 0  # consecutive checks the configured gains passed with margin
-        # both tables, for the gains about to fly, are filled beside the loop (autopilot.daemon.prefetch)
+        # the levels a cycle finds missing are computed beside the loop (autopilot.daemon.prefetch)
         self.prefetch = _PREFETCH
         self._ctx = (self.T, self.rho_max, self.predicted, self.tau_s, self.omega_max)
-        self._last: object = None  # the gains the last update saw (is, not ==: a cheap test per cycle)
         self._flown: tuple | None = None  # (configured gains, omegas, the widened GainSet)
         self._armed = False
         self.seen_s = math.nan  # the delay the guard last judged (s)
 
     def update(self, delays: dict[str, float], gains, armed: bool) -> list[str]:
         """Add one cycle's delays (s per sensor; nan = none yet); returns warnings to raise."""
-        if gains is not self._last:
-            self._last = gains
-            self._prefetch(gains, guard=self.widen)
         if armed != self._armed:  # the guard judges the flight by its own delays, not the start-up's
             self._armed = armed
             self.window.clear()
@@ -106,8 +102,6 @@ class DelayMonitor:
         self._recheck()
         out = self._guard(gains) if self.widen and armed else []
         flying = self.flown(gains)  # widened, the guard's Ω are what is flown (PD+NC is never widened)
-        if flying is not gains:
-            self._prefetch(flying, guard=False)  # its verdicts: from the next check on
         err = self.error(flying, compute=False)  # not judged yet (new gains): the next check says it
         said = (flying, min(self._key or 0.0, MAX_SAMPLES + RESOLUTION))  # beyond 10 samples: said once
         if armed and err and said not in self._warned:
@@ -138,34 +132,34 @@ class DelayMonitor:
         d = k * GUARD_RESOLUTION
         key = (self._ctx, gains, d)
         hit = _SEARCHES.get(key)
+        if hit is None and not compute:
+            self._ask(self._search, gains, k)
+            hit = _SEARCHES.get(key)  # there already when the worker runs inline (tests)
         if hit is None and compute:
             if len(_SEARCHES) > CACHE_MAX:
                 _SEARCHES.clear()
             hit = _SEARCHES[key] = widened_omegas(gains, self.T, d, self.rho_max, self.omega_max, self.tau_s)
         return hit
 
-    def _prefetch(self, gains, guard: bool) -> None:
-        """Have the worker fill both tables for ``gains`` at every level the cycle may ask for: the
-        check's (every ``RESOLUTION`` up to ``MAX_SAMPLES``) and, with ``guard``, the Ω search's
-        (every ``GUARD_RESOLUTION`` up to the configured delay + ``MAX_SAMPLES`` + the restore
-        margin)."""
-        job = (self._ctx, gains, guard)
-        if job in _PREFETCHED:
+    def _ask(self, fn, gains, k: int) -> None:
+        """Have the worker compute ``fn(gains, k)`` (a level the cycle found missing), once. Only
+        the levels a flight visits are computed, one at a time: a whole table at once (150
+        levels, 0.5 s of CPU idle, seconds on a busy machine) held the GIL against the loop just
+        after a gain change, when a ground station arms (a loaded run: "gyro not fresh")."""
+        job = (self._ctx, fn.__name__, gains, k)
+        if job in _PENDING:
             return
-        if len(_PREFETCHED) > 64:
-            _PREFETCHED.clear()
-        _PREFETCHED.add(job)
-        n_check = math.ceil(MAX_SAMPLES / RESOLUTION - 1e-9)
-        n_guard = math.ceil((self.base + MAX_SAMPLES + RESTORE_MARGIN) / GUARD_RESOLUTION - 1e-9) if guard else -1
+        if len(_PENDING) > CACHE_MAX:
+            _PENDING.clear()
+        _PENDING.add(job)
 
-        def fill() -> None:
-            for k in range(max(n_check, n_guard) + 1):
-                if k <= n_check:
-                    self._verdict(gains, k)
-                if k <= n_guard:
-                    self._search(gains, k)
+        def run() -> None:
+            try:
+                fn(gains, k)
+            finally:
+                _PENDING.discard(job)
 
-        self.prefetch.submit(fill)
+        self.prefetch.submit(run)
 
     def _guard(self, gains) -> list[str]:
         if self._key is None:
@@ -250,6 +244,9 @@ class DelayMonitor:
         d = k * RESOLUTION
         key = (self._ctx, gains, d)
         why = _VERDICTS.get(key)
+        if why is None and not compute:
+            self._ask(self._verdict, gains, k)
+            why = _VERDICTS.get(key)  # there already when the worker runs inline (tests)
         if why is None and compute:
             try:
                 validate_sampled(gains, self.T, d, self.rho_max, predicted=self.predicted, tau_s=self.tau_s)

@@ -2,9 +2,9 @@
 and ends when there are none (no thread outlives its work; tests build many daemons).
 
 The sampled-loop check and the delay guard's Ω search take 1-15 ms per delay level (eigenvalues
-of the loop with the predictor), an overrun at 10× if one runs inside a cycle. The delay monitor
-submits the whole table of levels for the gains it will fly, at start-up and at each gain change,
-and the cycle then finds its answer cached. A job's exception is logged, never raised into the loop.
+of the loop with the predictor), an overrun at 10× if one runs inside a cycle. When a cycle finds
+a level missing, the delay monitor submits that one level and acts on it at a later check, when
+it is cached. A job's exception is logged, never raised into the loop.
 """
 
 from __future__ import annotations

@@ -191,8 +191,9 @@ def test_a_delay_beyond_the_model_is_said_once_not_at_every_check(vehicle):
 
 def test_the_check_and_the_search_run_beside_the_loop_not_in_its_cycles(vehicle, monkeypatch):
     """Each delay level's check (eigenvalues of the loop with the predictor) and Ω search take
-    1-15 ms: inside a cycle, an overrun at 10x. The monitor has a worker fill both tables for
-    the gains it will fly; the cycles then find them cached, at every delay."""
+    1-15 ms: inside a cycle, an overrun at 10x. A level the cycle finds missing is asked of a
+    worker, one level at a time, and used at a later check; a second monitor in the process finds
+    the levels cached."""
     import threading
 
     from autopilot.daemon import delay
@@ -205,24 +206,20 @@ def test_the_check_and_the_search_run_beside_the_loop_not_in_its_cycles(vehicle,
             delay, name, lambda *a, _real=real, **k: callers.append(threading.current_thread().name) or _real(*a, **k)
         )
     control = replace(vehicle.control, thruster_tau_s=0.0123)  # a loop model no other test filled
-    m = DelayMonitor(control)
     gains = control.gains
-    m.update({"gyro": 0.01}, gains, armed=False)  # the first sight of the gains submits their table
-    assert m.prefetch.wait(60.0)
-    assert callers and set(callers) == {"delay-check"}
-    n = len(callers)
-    for d in np.linspace(0.0, 1.2, 40 * CHECK_EVERY):  # every level, armed: the guard widens and restores
+    m = DelayMonitor(control)
+    delays = np.linspace(0.0, 1.2, 40 * CHECK_EVERY)  # every level, armed: the guard widens and restores
+    for d in delays:
         m.update({"gyro": float(d), "dvl": float(d) + 0.1}, gains, armed=True)
-        assert m.error(gains) == m.error(gains)
-    assert m.widenings >= 1
-    assert "MainThread" not in callers[n:]  # widened sets too: the worker judges them when they first fly
-    m2 = DelayMonitor(control)  # another daemon in the same process: the tables are shared
-    m2.update({"gyro": 0.01}, gains, armed=False)
-    assert m2.prefetch.wait(60.0)
+        m.error(gains, compute=False)
+        assert m.prefetch.wait(60.0)  # the worker's turn (checks are a second apart in flight)
+    assert m.widenings >= 1 and callers
+    assert set(callers) == {"delay-check"}  # not one check or search in the loop's thread
     before = len(callers)
-    for d in np.linspace(0.0, 1.2, 40 * CHECK_EVERY):
-        m2.update({"gyro": float(d)}, gains, armed=False)
-        m2.error(gains)
+    m2 = DelayMonitor(control)  # another daemon in the same process: the verdicts are shared
+    for d in delays:
+        m2.update({"gyro": float(d), "dvl": float(d) + 0.1}, gains, armed=False)
+        assert m2.error(gains, compute=False) == m2.error(gains)  # cached: nothing left to compute
     assert len(callers) == before
 
 
