@@ -130,15 +130,28 @@ class DelayMonitor:
         """:func:`widened_omegas` at ``k`` guard cells (cached; on a miss computed here, or None
         without ``compute``)."""
         d = k * GUARD_RESOLUTION
+        return self._cached(
+            _SEARCHES,
+            self._search,
+            gains,
+            k,
+            d,
+            compute,
+            lambda: widened_omegas(gains, self.T, d, self.rho_max, self.omega_max, self.tau_s),
+        )
+
+    def _cached(self, table: dict, fn, gains, k: int, d: float, compute: bool, make):
+        """``table``'s entry for ``gains`` at ``d`` samples: on a miss ``make()`` here (and kept),
+        or without ``compute`` asked of the worker as ``fn(gains, k)`` (None until it is done)."""
         key = (self._ctx, gains, d)
-        hit = _SEARCHES.get(key)
+        hit = table.get(key)
         if hit is None and not compute:
-            self._ask(self._search, gains, k)
-            hit = _SEARCHES.get(key)  # there already when the worker runs inline (tests)
+            self._ask(fn, gains, k)
+            hit = table.get(key)  # there already when the worker runs inline (tests)
         if hit is None and compute:
-            if len(_SEARCHES) > CACHE_MAX:
-                _SEARCHES.clear()
-            hit = _SEARCHES[key] = widened_omegas(gains, self.T, d, self.rho_max, self.omega_max, self.tau_s)
+            if len(table) > CACHE_MAX:
+                table.clear()
+            hit = table[key] = make()
         return hit
 
     def _ask(self, fn, gains, k: int) -> None:
@@ -242,21 +255,15 @@ class DelayMonitor:
         """Why ``gains`` fail the sampled-loop check at ``k`` check cells ("" when they pass);
         cached; on a miss computed here, or None without ``compute``."""
         d = k * RESOLUTION
-        key = (self._ctx, gains, d)
-        why = _VERDICTS.get(key)
-        if why is None and not compute:
-            self._ask(self._verdict, gains, k)
-            why = _VERDICTS.get(key)  # there already when the worker runs inline (tests)
-        if why is None and compute:
+
+        def judge() -> str:
             try:
                 validate_sampled(gains, self.T, d, self.rho_max, predicted=self.predicted, tau_s=self.tau_s)
-                why = ""
             except ConfigError as exc:
-                why = str(exc)
-            if len(_VERDICTS) > CACHE_MAX:
-                _VERDICTS.clear()
-            _VERDICTS[key] = why
-        return why
+                return str(exc)
+            return ""
+
+        return self._cached(_VERDICTS, self._verdict, gains, k, d, compute, judge)
 
 
 def _percentile(xs: list[float], q: float) -> float:
