@@ -11,12 +11,18 @@ keep the command they had when they got stuck and still answer (fault scenarios)
 Spin-up (:mod:`sitl.thruster_model`): with ``spinup_tau_s`` > 0 the thrust and the rpm of each
 thruster follow the command it obeys through a first-order lag, on the curve's own map (dead
 band included); 0 is an instantaneous thruster.
+
+Command timeout: an ESC stops when its last command is older than ``command_timeout_s``. A
+command's age is counted from when it reached the bus, on ``arrival_clock`` when one is given (the
+shared clock of the SITL): a plant that fell behind that clock and integrates the missed time in
+one go drains the commands sent meanwhile at its first step, and must not count the time it
+integrates after it as time without commands.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 import can
@@ -61,6 +67,10 @@ class EscEmulator:
         ``NodeStatus`` rate per ESC, Hz (DroneCAN nodes publish it at 1 Hz).
     command_timeout_s : float
         An ESC whose last command is older than this stops (thrust 0), s.
+    arrival_clock : callable, optional
+        The time a command that is read now reached the bus, s, on the clock ``step`` is given
+        (the SITL's shared clock, which a plant behind it has not reached yet; default: the
+        step's own time).
     supply_voltage : float
         Battery voltage at no load, V.
     max_rpm : float
@@ -87,8 +97,10 @@ class EscEmulator:
         water_temperature_c: float = 15.0,
         source_resistance_ohm: float = 0.02,
         spinup_tau_s: float = 0.0,
+        arrival_clock: Callable[[], float] | None = None,
     ) -> None:
         self.bus = bus
+        self._arrival_clock = arrival_clock
         self.esc_indices = tuple(esc_indices)
         if not self.esc_indices or any(not 0 <= e < codec.RAW_COMMAND_MAX_LEN for e in self.esc_indices):
             raise ValueError(f"esc_indices must be in 0..19, got {self.esc_indices}")
@@ -217,6 +229,7 @@ class EscEmulator:
                 s.tid_node = (s.tid_node + 1) & 0x1F
 
     def _receive(self, now: float) -> None:
+        arrived = None  # read from the clock once, at the first transfer
         for _ in range(4096):
             msg = self.bus.recv(timeout=0.0)
             if msg is None:
@@ -233,10 +246,12 @@ class EscEmulator:
                 continue
             self.transfers_received += 1
             self.last_source_node_id = transfer.source_node_id
+            if arrived is None:
+                arrived = now if self._arrival_clock is None else max(now, self._arrival_clock())
             for e in self.esc_indices:
                 if e < len(cmd) and e not in self.stuck:
                     self._esc[e].raw = cmd[e]
-                    self._esc[e].t_cmd = now
+                    self._esc[e].t_cmd = arrived
 
     def _send(self, frames: list[codec.Frame]) -> None:
         for f in frames:

@@ -85,6 +85,14 @@ orchestrator hears of it before any sensor could look stale: its stale floor
 (autopilot.daemon.core.STALE_FLOOR_REAL) above 1x, a quarter of the gyro's 0.2 s (simulated)
 below 1x, where the clock is slower than real time (a qemu guest)."""
 LAG_REPORT_EVERY_REAL = 1.0
+ESC_TIMEOUT_FLOOR_REAL = 0.1
+"""The shortest command timeout (s, real) an emulated ESC gets on a sped-up clock. A stall of the
+whole machine stops the daemon and the plant together; the plant then integrates the stalled time
+without commands, as the world would if the daemon had stopped. The floor is longer than any
+stall the plant still calls held (:data:`LAG_LIMIT_REAL`) plus a control period at 10x, so a
+hiccup of the machine does not stop thrusters the world would not have seen stop (the daemon
+floors its sensor timeouts for the same reason). A stall of the plant alone needs no floor: the
+commands sent meanwhile count from when they reached the bus, on the shared clock."""
 PARENT_CHECK_REAL = 0.5
 LOG_FLUSH_WALL_S = 0.5
 TRUTH_COLUMNS = (
@@ -266,8 +274,9 @@ class Plant:
             thr.esc_indices,
             curves,
             status_rate_hz=es.status_rate_hz,
-            command_timeout_s=es.command_timeout_s,
+            command_timeout_s=max(es.command_timeout_s, ESC_TIMEOUT_FLOOR_REAL * clock.speedup),
             spinup_tau_s=es.spinup_tau_s,
+            arrival_clock=clock.now,
             water_temperature_c=scn.sitl.pressure.temperature,
         )
 

@@ -8,6 +8,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import os
+import signal
+import time
 
 import numpy as np
 from plant_harness import SITL_YAML, write_scenario
@@ -35,6 +38,7 @@ class Rig:
         self.thr = DroneCanThrusters("thr", plant.options("thrusters"), clock=self.clock)
         self.samples: dict[type, list] = {VelocitySample: [], PositionSample: [], GyroSample: [], PressureSample: []}
         self.thrusts = [0.0] * 8
+        self.sending = True  # False: the cycle sends no command (a daemon that stalls)
         self.fresh_log: list[tuple[float, tuple[bool, ...]]] = []
         self._tasks: list[asyncio.Task] = []
 
@@ -54,7 +58,8 @@ class Rig:
         return self
 
     def _thruster_tick(self) -> None:
-        self.thr.command(self.thrusts)
+        if self.sending:
+            self.thr.command(self.thrusts)
         self.thr.poll()
         self.fresh_log.append((self.clock.now(), self.thr.fresh()))
 
@@ -255,5 +260,82 @@ def test_faults_come_at_their_times_at_speedup_10(plant, tmp_path):
     log = read_truth_log(p.ready["truth_log"])
     t = log["t"]
     assert np.allclose(log["T6"][(t > 3.0) & (t < 7.9)], 5.0, atol=0.1)  # silent ESC still obeys
-    assert np.all(log["T0"][t > 8.7] == 0.0)  # bus-off: the commands stop, the ESCs time out
+    # bus-off: the commands stop, the ESCs time out (at 10x after ESC_TIMEOUT_FLOOR_REAL·10 = 1 s)
+    assert np.all(log["T0"][t > 9.2] == 0.0)
     assert "can_bus_off" in log["faults"][-1] and "gcs_loss" in log["faults"][-1]
+
+
+async def _stall(rig: Rig, p, real_s: float, *, daemon_too: bool) -> tuple[float, float]:
+    """Stop the plant process for ``real_s`` real seconds (and the rig's commands with it when
+    ``daemon_too``: a stall of the whole machine); the (simulated) times it stopped and went on."""
+    rig.sending = not daemon_too
+    t0 = rig.clock.now()
+    os.kill(p.proc.pid, signal.SIGSTOP)
+    try:
+        if daemon_too:
+            time.sleep(real_s)  # the rig's own loop stalls with it
+        else:
+            await asyncio.sleep(real_s)  # the rig goes on commanding
+    finally:
+        os.kill(p.proc.pid, signal.SIGCONT)
+    t1 = rig.clock.now()
+    await asyncio.sleep(0.002)
+    rig.sending = True
+    return t0, t1
+
+
+def _obeyed_through(log, t0: float, t1: float, thrust: float) -> np.ndarray:
+    t = log["t"]
+    during = (t > t0) & (t < t1 + 0.5)
+    assert during.sum() >= 5, "the truth log has no rows over the stall"
+    return np.abs(np.stack([log[f"T{i}"][during] for i in range(8)]) - thrust).max(axis=1)
+
+
+def test_a_plant_that_stalls_alone_does_not_time_its_escs_out(plant, tmp_path):
+    """The plant stops for 1.5 s simulated (0.15 s real at 10x) while commands keep coming. It
+    then integrates the missed time in one go; the commands sent meanwhile count from when they
+    reached the bus, so no ESC times out (it did: a soak at SCHED_FIFO lost both heave thrusters
+    to a 61 ms stall of the plant, and the daemon surfaced)."""
+    p = plant(write_scenario(tmp_path, "stall"), 10.0)
+
+    async def go():
+        async with Rig(p) as rig:
+            await rig.until(2.0)
+            rig.thrusts = [5.0] * 8
+            await rig.until(4.0)
+            stall = await _stall(rig, p, 0.15, daemon_too=False)
+            await rig.until(stall[1] + 1.0)
+            return stall
+
+    t0, t1 = run(go())
+    assert t1 - t0 >= 1.4
+    off = _obeyed_through(read_truth_log(p.ready["truth_log"]), t0, t1, 5.0)
+    assert off.max() < 0.1, f"thrust left the command during the stall by {off} N"
+
+
+def test_a_machine_stall_shorter_than_the_floor_does_not_time_the_escs_out(plant, tmp_path):
+    """Plant and commands stop together for 0.6 s simulated (60 ms real at 10x), a hiccup of the
+    machine seen at every 120 s of a soak: the ESCs' timeout (0.5 s simulated) has the sped-up
+    clock's floor (1 s at 10x), so they keep the thrust the world would have kept."""
+    p = plant(write_scenario(tmp_path, "hiccup"), 10.0)
+
+    async def go():
+        stalls = []
+        async with Rig(p) as rig:
+            await rig.until(2.0)
+            rig.thrusts = [5.0] * 8
+            await rig.until(4.0)
+            for _ in range(3):  # a busy machine may stretch one past the floor's margin: try again
+                stalls.append(await _stall(rig, p, 0.06, daemon_too=True))
+                await rig.until(stalls[-1][1] + 1.5)
+                if stalls[-1][1] - stalls[-1][0] <= 0.85:
+                    break
+            return stalls
+
+    stalls = run(go())
+    judged = [(t0, t1) for t0, t1 in stalls if 0.55 <= t1 - t0 <= 0.85]  # + a command period < 1 s
+    assert judged, f"no stall of 0.55..0.85 s simulated in three tries: {stalls}"
+    log = read_truth_log(p.ready["truth_log"])
+    for t0, t1 in judged:
+        off = _obeyed_through(log, t0, t1, 5.0)
+        assert off.max() < 0.1, f"thrust left the command during the stall at {t0:.2f} s by {off} N"

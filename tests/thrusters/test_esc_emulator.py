@@ -110,3 +110,22 @@ def test_rejects_bad_indices():
             EscEmulator(bus, esc_indices=[20])
     finally:
         bus.shutdown()
+
+
+def test_command_age_counts_from_its_arrival_on_the_clock(buses):
+    """A plant 0.6 s behind its clock drains a command at its step of 10.0 s that reached the bus
+    at 10.6 s: integrating on to 10.6 s is not 0.6 s without commands."""
+    host, esc = buses
+    clock = [10.6]
+    emu = EscEmulator(esc, command_timeout_s=0.5, arrival_clock=lambda: clock[0])
+    send_dronecan_raw(host, [4000] * 8)
+    emu.step(10.0)
+    emu.step(10.6)
+    assert emu.raw_command(0) == 4000
+    emu.step(11.2)  # 0.6 s after it arrived, nothing newer: it times out
+    assert emu.raw_command(0) == 0
+    plain = EscEmulator(esc, command_timeout_s=0.5)  # without a clock: the step's time
+    send_dronecan_raw(host, [4000] * 8)
+    plain.step(10.0)
+    plain.step(10.6)
+    assert plain.raw_command(0) == 0
