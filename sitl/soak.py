@@ -7,6 +7,11 @@ soak has no faults), the plant's worst lag behind the clock (ms, real) and the d
 daemon's cycle CSVs, its tlog(s) and its state directory. Printed as a table and written as JSON
 (``soak.json`` in the run directory).
 
+Beside the stack runs a probe of the machine's own stalls (:mod:`sitl.stallprobe`): a process
+that only sleeps, at a real-time priority above the daemon's, and notes every wake-up more than
+4 ms late. The report splits the overruns into those that fall in such a stall (the machine did
+not run anything: no code of ours can make that up) and the daemon's own; it counts both.
+
 Bounded: at most :data:`MAX_HOURS` simulated hours; stoppable: Ctrl-C or SIGTERM ends the soak
 early and the report covers what was flown. A plant or daemon that exits ends it too (reported),
 and so does a speedup the machine does not hold once the vehicle is armed (the plant's lag, see
@@ -19,8 +24,12 @@ from __future__ import annotations
 import json
 import os
 import re
+import subprocess
+import sys
 import tempfile
+import threading
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -37,6 +46,7 @@ from sitl.fullstack import (
     launch,
 )
 from sitl.scenario import load_scenario
+from sitl.stallprobe import attribute, parse
 
 MAX_HOURS = 24.0
 FAILSAFE_RE = re.compile(r"failsafe (\w+): .* -> (\w+)")
@@ -58,6 +68,8 @@ class Sample:
     csv_mb: float
     tlog_mb: float
     state_kb: float
+    stalls: int = 0  # machine stalls the probe saw in the interval
+    stall_max_ms: float = 0.0  # the longest of them, ms (real)
 
 
 def rss_mb(pid: int) -> float:
@@ -109,6 +121,72 @@ def last_overruns(log_dir: Path) -> int:
     return 0
 
 
+def overrun_times(log_dir: Path, after: int) -> list[float]:
+    """The simulated times (s) of the cycles that counted an overrun once the cumulative count
+    passed ``after`` (the count at arming), one entry per overrun, over every cycle log."""
+    out: list[float] = []
+    prev = after
+    for path in sorted(log_dir.glob("cycles-*.csv")):
+        with open(path, encoding="utf-8", errors="replace") as f:
+            header = f.readline().strip().split(",")
+            if "overruns" not in header or "t" not in header:
+                continue
+            it, io, n = header.index("t"), header.index("overruns"), len(header)
+            for ln in f:
+                row = ln.split(",")
+                if len(row) != n:
+                    continue  # a row cut by the writer
+                try:
+                    count, t = int(float(row[io])), float(row[it])
+                except ValueError:
+                    continue
+                if count > prev:
+                    out.extend([t] * (count - prev))
+                prev = max(prev, count)
+    return out
+
+
+class StallProbe:
+    """:mod:`sitl.stallprobe` as a child process, its stalls collected by a thread: (end, length)
+    pairs, s (real, monotonic), at most :attr:`KEEP`."""
+
+    KEEP = 100_000
+
+    def __init__(self) -> None:
+        self.gaps: list[tuple[float, float]] = []
+        self.how = "not started"
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "sitl.stallprobe"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
+        self._lock = threading.Lock()
+        threading.Thread(target=self._read, name="stallprobe", daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.p.stdout is not None
+        for line in self.p.stdout:
+            if line.startswith("PROBE "):
+                self.how = line[6:].strip()
+            elif (gap := parse(line)) is not None and len(self.gaps) < self.KEEP:
+                with self._lock:
+                    self.gaps.append(gap)
+
+    def between(self, m0: float, m1: float) -> list[tuple[float, float]]:
+        with self._lock:
+            return [g for g in self.gaps if m0 < g[0] <= m1]
+
+    def stop(self) -> None:
+        if self.p.poll() is None:
+            self.p.terminate()
+            try:
+                self.p.wait(5)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait(5)
+
+
 def failsafes_after_arm(daemon: Proc) -> int:
     """Failsafes raised (``failsafe NAME: reason -> action`` in the daemon's log) since it armed."""
     lines = list(daemon.lines)
@@ -117,9 +195,17 @@ def failsafes_after_arm(daemon: Proc) -> int:
 
 
 def sample(
-    t_sim: float, t_prev: float, plant: Proc, daemon: Proc, run_dir: Path, watch: Watch, overruns0: int = 0
+    t_sim: float,
+    t_prev: float,
+    plant: Proc,
+    daemon: Proc,
+    run_dir: Path,
+    watch: Watch,
+    overruns0: int = 0,
+    stalls: Sequence[tuple[float, float]] = (),
 ) -> Sample:
-    """The row for the interval (t_prev, t_sim] (s, simulated); ``overruns0``: the count at arming."""
+    """The row for the interval (t_prev, t_sim] (s, simulated); ``overruns0``: the count at arming;
+    ``stalls``: the machine's stalls in it, (end, length) s real."""
     lag = [r["lag_real_s"] for r in watch.lag_reports if t_prev < r["t"] <= t_sim]
     return Sample(
         t_h=round(t_sim / 3600.0, 3),
@@ -133,6 +219,8 @@ def sample(
         csv_mb=round(du_mb((run_dir / "log").glob("cycles-*.csv")), 3),
         tlog_mb=round(du_mb(run_dir.glob("*.tlog*")) + du_mb((run_dir / "log").glob("*.tlog*")), 3),
         state_kb=round(1000 * du_mb((run_dir / "state").rglob("*")), 1),
+        stalls=len(stalls),
+        stall_max_ms=round(1000 * max((g for _, g in stalls), default=0.0), 1),
     )
 
 
@@ -152,14 +240,15 @@ def growth_per_hour(rows: list[Sample], field: str) -> float | None:
 def format_table(rows: list[Sample]) -> str:
     head = (
         f"{'t (h)':>6} {'RSS d (MB)':>10} {'RSS p (MB)':>10} {'fds d':>5} {'fds p':>5} {'overruns':>8} "
-        f"{'failsafes':>9} {'lag (ms)':>8} {'CSV (MB)':>8} {'tlog (MB)':>9} {'state (kB)':>10}"
+        f"{'failsafes':>9} {'lag (ms)':>8} {'CSV (MB)':>8} {'tlog (MB)':>9} {'state (kB)':>10} "
+        f"{'stalls':>6} {'stall (ms)':>10}"
     )
     out = [head]
     for r in rows:
         out.append(
             f"{r.t_h:6.2f} {r.rss_daemon_mb:10.2f} {r.rss_plant_mb:10.2f} {r.fds_daemon:5d} {r.fds_plant:5d} "
             f"{r.overruns:8d} {r.failsafes:9d} {r.lag_max_ms:8.1f} {r.csv_mb:8.2f} {r.tlog_mb:9.2f} "
-            f"{r.state_kb:10.1f}"
+            f"{r.state_kb:10.1f} {r.stalls:6d} {r.stall_max_ms:10.1f}"
         )
     return "\n".join(out)
 
@@ -188,9 +277,22 @@ def soak(
     rows: list[Sample] = []
     stopped = "completed"
     overruns0 = 0
-    plant, daemon, clock, gcs_port, _ = launch(
-        scn, scenario, speedup, run_dir, log, realtime_priority=realtime_priority
-    )
+    probe = StallProbe()
+    try:
+        plant, daemon, clock, gcs_port, _ = launch(
+            scn, scenario, speedup, run_dir, log, realtime_priority=realtime_priority
+        )
+    except BaseException:
+        probe.stop()
+        raise
+
+    def real(t_sim: float) -> float:  # the shared clock's simulated time → monotonic, s
+        return clock.epoch + t_sim / clock.speedup
+
+    def row(t_sim: float, t_prev: float) -> Sample:
+        stalls = probe.between(real(t_prev), real(t_sim))
+        return sample(t_sim, t_prev, plant, daemon, run_dir, watch, overruns0, stalls)
+
     watch = Watch(plant, daemon, speedup, log, tolerate_lag=tolerate_lag)
     watch.since = float("inf")  # a lag counts once armed (recorded per row in any case)
     gcs = None
@@ -222,7 +324,7 @@ def soak(
             gcs.pump(0.2)
             del gcs.texts[:-50]  # bounded: only the newest texts are kept
             if clock.now() >= next_row:
-                rows.append(sample(clock.now(), next_row - every, plant, daemon, run_dir, watch, overruns0))
+                rows.append(row(clock.now(), next_row - every))
                 log(format_table(rows[-1:]).splitlines()[-1])
                 next_row += every
         gcs.disarm()
@@ -234,13 +336,15 @@ def soak(
         log("soak stopped by the operator; reporting what was flown")
     finally:
         if stopped != "completed" and plant.p.poll() is None and daemon.p.poll() is None and clock.now() > 0:
-            rows.append(
-                sample(clock.now(), 3600.0 * rows[-1].t_h if rows else 0.0, plant, daemon, run_dir, watch, overruns0)
-            )
+            rows.append(row(clock.now(), 3600.0 * rows[-1].t_h if rows else 0.0))
         if gcs is not None:
             gcs.close()
         for p in (daemon, plant):
             p.stop()
+        probe.stop()
+    armed_from = real(watch.since) if watch.since != float("inf") else float("inf")
+    stalls = probe.between(armed_from, real(3600.0 * rows[-1].t_h) if rows else armed_from)
+    in_stall, own = attribute([real(t) for t in overrun_times(run_dir / "log", overruns0)], stalls)
     report = {
         "scenario": scn.name,
         "hours_requested": hours,
@@ -256,6 +360,12 @@ def soak(
         "tlog_growth_mb_per_h": growth_per_hour(rows, "tlog_mb"),
         "failsafes": rows[-1].failsafes if rows else 0,
         "overruns": rows[-1].overruns if rows else 0,
+        "overruns_in_machine_stalls": len(in_stall),
+        "overruns_own": len(own),
+        "overruns_own_at_s": [round((m - clock.epoch) * clock.speedup, 2) for m in own][:100],
+        "machine_stalls": len(stalls),
+        "machine_stall_max_ms": round(1000 * max((g for _, g in stalls), default=0.0), 1),
+        "stall_probe": probe.how,
         "scheduling": daemon_scheduling(run_dir / "daemon.log"),
         "rows": [asdict(r) for r in rows],
     }
@@ -297,7 +407,9 @@ def main(args) -> int:
     print(format_table([Sample(**r) for r in rep["rows"]]))
     g = rep["rss_daemon_growth_mb_per_h"]
     print(
-        f"{rep['result']}; failsafes {rep['failsafes']}, overruns {rep['overruns']}, daemon RSS growth "
+        f"{rep['result']}; failsafes {rep['failsafes']}, overruns {rep['overruns']} "
+        f"({rep['overruns_in_machine_stalls']} in {rep['machine_stalls']} stalls of the machine, "
+        f"{rep['overruns_own']} its own), daemon RSS growth "
         + (f"{g:+.2f} MB/h" if g is not None else "n/a (fewer than 3 rows)")
         + f", speedup {'held' if rep['speedup_held'] else 'NOT HELD'}, daemon scheduling {rep['scheduling']}; "
         + f"wrote {run_dir / 'soak.json'}"
