@@ -54,12 +54,19 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   fits again a period later).
   Part of it, the fast frozen check, is judged at the siblings' measured delay ``d`` (the end of
   the first run of delays they accept, when their newest statuses fit it too) instead of the
-  floored ``L``. Over its statuses of ``[t − d − FAST_FROZEN_SPAN_S, t]`` (at least
-  ``FAST_FROZEN_STATUSES``), a rotor whose rpm moves at most ``FAST_FROZEN_TOL·max_rpm`` while the
-  commands sent since its oldest status and the expected speed both sweep ``FAST_FROZEN_MIN·max_rpm``
-  fails at once. This holds only while at least ``FOLLOW_SIBLINGS`` healthy siblings moved
-  between each pair of its statuses: a stale plant or reader freezes them all together. A stuck
-  ESC reports the same rpm, and the null-space probe (or the law) keeps its command moving.
+  floored ``L``. It takes the run of the rotor's newest statuses that stay within
+  ``FAST_FROZEN_TOL·max_rpm`` of each other and miss none (their ``seq`` steps by one: a status the
+  reader overwrote may have shown a move), back to ``t − λ − d − FAST_FROZEN_SPAN_S``; ``λ`` is how
+  much later than usual the newest status came (its lag behind the line of its ESC's own report
+  period, minus their median lag: a late status shows the commands sent ``d`` before it was sent,
+  not received). With at least ``FAST_FROZEN_STATUSES`` of them, from ``t0`` (the oldest), the
+  rotor fails at once when the commands sent over ``[t0, t − λ − d]`` (which its oldest status
+  cannot show yet and its newest must) and the expected speed both sweep
+  ``FAST_FROZEN_MIN·max_rpm``. The run starts where the rotor stopped moving, not a fixed window
+  before ``t``: a rotor that sticks is judged from its first flat status on. This holds only while
+  at least ``FOLLOW_SIBLINGS`` healthy siblings moved between each pair of its statuses: a stale
+  plant or reader freezes them all together. A stuck ESC reports the same rpm, and the null-space
+  probe (or the law) keeps its command moving.
 
 A thruster fails when it has been bad for ``fault_time_s`` (silence counts at once: its timeout
 or its missing periods are its debounce; so does the rpm lag check once ``FOLLOW_STATUSES``
@@ -96,7 +103,7 @@ FOLLOW_MIN = 0.08  # of max_rpm: the smallest residual judged (304 rpm of 3800)
 FOLLOW_NOISE = 4.0  # ... and at least this many times the siblings' mean residual
 FOLLOW_SIBLINGS = 3  # judged siblings needed to judge a rotor against them
 FOLLOW_STATUSES = 2  # consecutive statuses off at the siblings' delay: the rpm lag check's debounce
-FAST_FROZEN_SPAN_S = 0.25  # s: the frozen check's window at the siblings' delay (no clock floor)
+FAST_FROZEN_SPAN_S = 0.25  # s: how far before t − λ − d its run of flat statuses may reach (no clock floor)
 FAST_FROZEN_STATUSES = 3  # statuses over it, at least
 FAST_FROZEN_MIN = 0.05  # of max_rpm: the command and the slowest accepted rotor must sweep this much
 FAST_FROZEN_TOL = 0.005  # of max_rpm (19 rpm of 3800): the most its rpm may move over that window (frozen)
@@ -154,7 +161,8 @@ class _Track:
     failures: int = 0
     # (t, lo, hi, command, expected) rpm per update: the history a status may reflect
     band: deque = field(default_factory=deque)
-    rpms: deque = field(default_factory=deque)  # (t, rpm) of the distinct statuses of the frozen check's window
+    # (t, rpm, count) of the distinct statuses of the frozen check's window (count: ``count`` then)
+    rpms: deque = field(default_factory=deque)
     st_t: float | None = None  # receive time of the last status counted
     st_seq: int = 0  # its seq
     count: int = 0  # statuses counted (seq steps; 1 per new status without seq)
@@ -426,7 +434,7 @@ class HealthMonitor:
         w = latency + FROZEN_SPAN_S
         q = tr.rpms
         if not q or q[-1][0] != st.t:
-            q.append((st.t, st.rpm))
+            q.append((st.t, st.rpm, tr.count))
         # the window ends at the newest status, not now: a status that has not come yet shows nothing
         while q and q[0][0] < st.t - w:
             q.popleft()
@@ -453,7 +461,7 @@ class HealthMonitor:
         sweep = min(c_hi - c_lo, e_hi - e_lo)
         if not sweep >= FROZEN_MIN * lim.max_rpm:
             return ""
-        r = [v for _, v in q]
+        r = [x[1] for x in q]
         if max(r) - min(r) >= FROZEN_RATIO * sweep or max(abs(v) for v in r) < 0.5 * FROZEN_MIN * lim.max_rpm:
             return ""  # it follows; or it stands (the ESC's dead band; a rotor stuck there pushes ~nothing)
         return f"rpm frozen at {st.rpm} while the command swept {e_lo:.0f}..{e_hi:.0f}"
@@ -468,7 +476,7 @@ class HealthMonitor:
             st = self._status[j]
             if j == me or st is None or not tr.ok:
                 continue
-            pts = [x for x in tr.rpms if x[0] != st.t]
+            pts = [x[:2] for x in tr.rpms if x[0] != st.t]
             pts.append((st.t, st.rpm))
             at = []
             for t in times:  # its rpm as of each of my statuses (its newest status not after it)
@@ -484,24 +492,47 @@ class HealthMonitor:
                     moved[k] += 1
         return all(m >= FOLLOW_SIBLINGS for m in moved)
 
+    @staticmethod
+    def _lateness(tr: _Track) -> float | None:
+        """How much later than its usual the newest status came, s (a reader that was late, or a
+        status that waited on the bus): over the statuses of the frozen check's window, on the line
+        ``t = base + count·p`` of its ESC's fixed report period ``p`` (the median step between
+        them) through the earliest of them, the newest one's lag behind the line minus their
+        median lag. None before two statuses."""
+        q = list(tr.rpms)
+        steps = sorted((b[0] - a[0]) / (b[2] - a[2]) for a, b in zip(q[:-1], q[1:], strict=True) if b[2] > a[2])
+        if not steps:
+            return None
+        p = steps[len(steps) // 2]  # its period: the median step (a late status lengthens one or two)
+        t, _, c = q[-1]
+        base = min(tj - cj * p for tj, _, cj in q)  # the earliest arrival line t = base + count·p
+        late = sorted(tj - cj * p - base for tj, _, cj in q)
+        return max(0.0, t - c * p - base - late[len(late) // 2])
+
     def _frozen_fast(self, i: int, st, tr: _Track, d: float) -> str:
         """The fast frozen check (module docstring) at the siblings' delay ``d`` (s); "" when it
         passes or cannot judge. Needs the statuses recorded by :meth:`_frozen` first."""
         lim = self.limits
-        tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - d - FAST_FROZEN_SPAN_S
+        late = self._lateness(tr)
+        if late is None:
+            return ""
+        tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - late - d - FAST_FROZEN_SPAN_S
         times: list[float] = []
         r_lo = r_hi = float(st.rpm)
-        for t, v in reversed(tr.rpms):  # newest first; a healthy rotor moves: out after a status or two
-            if t < cut:
+        newer = tr.count
+        for t, v, c in reversed(tr.rpms):  # newest first: the run of flat statuses that ends with the newest
+            if t < cut or newer - c > 1:  # ... and misses none (one the reader overwrote may have moved)
                 break
-            r_lo, r_hi = min(r_lo, v), max(r_hi, v)
-            if r_hi - r_lo > tol:
-                return ""
+            lo, hi = min(r_lo, v), max(r_hi, v)
+            if hi - lo > tol:
+                break
+            r_lo, r_hi, newer = lo, hi, c
             times.append(t)
         if len(times) < FAST_FROZEN_STATUSES:
             return ""
         times.reverse()
-        t0, t1 = times[0], st.t - d
+        # the newest status reflects the commands sent up to d before it was SENT: it came ``late``
+        t0, t1 = times[0], st.t - late - d
         # a band entry holds the command sent at the previous update (the entry before it): the
         # commands sent over [t0, t1], which the oldest status cannot show yet and the newest must
         # (a rotor still on its way to an older one at t0 may pass the same speed twice), and the

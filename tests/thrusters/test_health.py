@@ -547,3 +547,86 @@ def test_healthy_rotors_under_the_probe_with_jittering_delivery_are_never_judged
 
     for t, h in _fly(plant, commands, 20.0, min_timeout):
         assert all(x.ok for x in h), (t, h)
+
+
+class _Counted(_Plant):
+    """A :class:`_Plant` whose statuses carry ``seq`` (the driver counts them), with rotor 0's
+    status handed over by ``deliver(t, status)``: the same object again when none came."""
+
+    def __init__(self, taus, delay, deliver):
+        super().__init__(taus, delay)
+        self.deliver, self.seq = deliver, 0
+
+    def status(self, t):
+        self.seq += 1
+        return [replace(x, seq=self.seq) for x in super().status(t)]
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+def test_a_status_the_reader_overwrote_during_a_command_spike_is_no_frozen_rpm(min_timeout):
+    """A late reader found two statuses of rotor 0 at once and kept the newer (its seq steps by
+    2): the one it lost showed a one-cycle command spike, the ones around it show the steady
+    speed. Its statuses look flat while its commands swept; the fast frozen check's run of
+    statuses ends at the hole (before: failed as "rpm lag: frozen" at 5.3 s; checked)."""
+    base, spike = -0.09, 0.08
+
+    def commands(t):
+        u = _sweep(t)
+        u[0] = spike if abs(t - 5.0) < 1e-9 else base
+        return u
+
+    last = {}
+
+    class Plant(_Counted):
+        def status(self, t):
+            st = super().status(t)
+            if abs(t - 5.1) < 1e-9:  # the status that shows the spike is lost: none new this cycle
+                st[0] = last[0]
+            last[0] = st[0]
+            return st
+
+    plant = Plant([0.02] + [0.05] * 7, lambda t: 0.1, None)
+    seen = False
+    for t, h in _fly(plant, commands, 7.0, min_timeout):
+        assert all(x.ok for x in h), (t, h)
+        seen |= t > 5.15 and plant.seq > 0
+    assert seen
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+def test_a_rotor_whose_statuses_start_coming_late_is_no_frozen_rpm(min_timeout):
+    """The siblings follow two cycles late. From 4.95 s rotor 0's statuses come 0.15 s later
+    still (its frames wait on the bus): the one due at 5.1 s comes at 5.3 s, and up to 5.4 s they
+    show the speed of before the step its command took at 5.1 s, which the siblings' delay says a
+    status of 5.3 s must show. Its lateness against its own report period moves the fast frozen
+    check's newest judged command back by those cycles (before: failed as "rpm lag: frozen" at
+    5.3 s; checked)."""
+    siblings = _Plant([0.05] * 8, lambda t: 0.2)
+    rotor0 = _Plant([0.05] * 8, lambda t: 0.2 if t < 4.95 else 0.35)
+    seq, last = [0], {}
+
+    class Plant:
+        def command(self, t, u):
+            siblings.command(t, u)
+            rotor0.command(t, u)
+
+        def status(self, t):
+            st = siblings.status(t)
+            mine = rotor0.status(t)[0]
+            seq[0] += 1
+            st = [replace(x, seq=seq[0]) for x in st]
+            if 5.05 < t < 5.25:
+                st[0] = last[0]  # its frame is still on the bus
+            else:
+                # one status per period of its own, consecutive: the late one is not a lost one
+                st[0] = replace(mine, seq=(last[0].seq + 1) if 0 in last else seq[0])
+            last[0] = st[0]
+            return st
+
+    def commands(t):
+        u = _sweep(t)
+        u[0] = -0.09 if t < 5.1 - 1e-9 else 0.2
+        return u
+
+    for t, h in _fly(Plant(), commands, 7.0, min_timeout):
+        assert all(x.ok for x in h), (t, h)
