@@ -61,8 +61,9 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   period, minus their median lag: a late status shows the commands sent ``d`` before it was sent,
   not received). With at least ``FAST_FROZEN_STATUSES`` of them, from ``t0`` (the oldest), the
   rotor fails at once when the commands sent over ``[t0, t − λ − d]`` (which its oldest status
-  cannot show yet and its newest must) and the expected speed both sweep
-  ``FAST_FROZEN_MIN·max_rpm``. The run starts where the rotor stopped moving, not a fixed window
+  cannot show yet and its newest must) sweep ``FAST_FROZEN_MIN·max_rpm`` and the expected speed
+  ``FAST_FROZEN_EXPECTED_MIN·max_rpm`` (the slowest accepted rotor would move that much, five
+  times the flat tolerance). The run starts where the rotor stopped moving, not a fixed window
   before ``t``: a rotor that sticks is judged from its first flat status on. This holds only while
   at least ``FOLLOW_SIBLINGS`` healthy siblings moved between each pair of its statuses: a stale
   plant or reader freezes them all together. A stuck ESC reports the same rpm, and the null-space
@@ -105,7 +106,10 @@ FOLLOW_SIBLINGS = 3  # judged siblings needed to judge a rotor against them
 FOLLOW_STATUSES = 2  # consecutive statuses off at the siblings' delay: the rpm lag check's debounce
 FAST_FROZEN_SPAN_S = 0.25  # s: how far before t − λ − d its run of flat statuses may reach (no clock floor)
 FAST_FROZEN_STATUSES = 3  # statuses over it, at least
-FAST_FROZEN_MIN = 0.05  # of max_rpm: the command and the slowest accepted rotor must sweep this much
+FAST_FROZEN_MIN = 0.05  # of max_rpm: the commands must sweep this much
+# of max_rpm (95 rpm of 3800, 5 x FAST_FROZEN_TOL): ... and the slowest accepted rotor's expected speed
+# (replay: 0.05 left a stuck rotor under a chattering command undetected for up to 3 s, 0.025 1.05 s)
+FAST_FROZEN_EXPECTED_MIN = 0.025
 FAST_FROZEN_TOL = 0.005  # of max_rpm (19 rpm of 3800): the most its rpm may move over that window (frozen)
 _CELLS = np.arange(LAG_CELLS)  # the candidate delays in cells (built once: the check runs every cycle)
 
@@ -550,7 +554,7 @@ class HealthMonitor:
                 break
             c_lo, c_hi = min(c_lo, c), max(c_hi, c)
         sweep = min(c_hi - c_lo, e_hi - e_lo)
-        if not sweep >= FAST_FROZEN_MIN * lim.max_rpm:
+        if not (c_hi - c_lo >= FAST_FROZEN_MIN * lim.max_rpm and e_hi - e_lo >= FAST_FROZEN_EXPECTED_MIN * lim.max_rpm):
             return ""
         if r_hi - r_lo >= FROZEN_RATIO * sweep:
             return ""

@@ -630,3 +630,26 @@ def test_a_rotor_whose_statuses_start_coming_late_is_no_frozen_rpm(min_timeout):
 
     for t, h in _fly(Plant(), commands, 7.0, min_timeout):
         assert all(x.ok for x in h), (t, h)
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+def test_a_rotor_stuck_under_a_fine_chatter_is_caught_within_half_a_second(min_timeout):
+    """Rotor 0's command chatters ±0.06 around 0.3 every cycle (a sliding-mode law near its
+    mean: 456 rpm peak to peak, but the slowest accepted rotor's expected speed sweeps only
+    ~110 rpm) and it sticks at 3 s. Its rpm stays flat while a healthy rotor would move five times
+    the flat tolerance: caught as "rpm lag: frozen" within 0.5 s, whatever the clock's floor
+    (before: never within 3 s, the expected speed had to sweep 5 % of max_rpm; checked)."""
+
+    def commands(t):
+        u = _sweep(t)
+        u[0] = 0.3 + (0.06 if round(t * 10) % 2 else -0.06)
+        return u
+
+    plant = _Plant([0.05] * 8, lambda t: 0.1, stuck=(0, 3.0))
+    failed_at = None
+    for t, h in _fly(plant, commands, 6.0, min_timeout):
+        assert all(x.ok for x in h[1:]), (t, h)
+        if failed_at is None and not h[0].ok:
+            failed_at, reason = t, h[0].reason
+    assert failed_at is not None and failed_at <= 3.0 + 0.5 + 1e-9, failed_at
+    assert reason.startswith("rpm lag"), reason
