@@ -61,7 +61,9 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   period, minus their median lag: a late status shows the commands sent ``d`` before it was sent,
   not received). With at least ``FAST_FROZEN_STATUSES`` of them, from ``t0`` (the oldest), the
   rotor fails at once when the commands sent over ``[t0, t − λ − d]`` (which its oldest status
-  cannot show yet and its newest must) sweep ``FAST_FROZEN_MIN·max_rpm`` and the expected speed
+  cannot show yet and its newest must), each held for at least ``FAST_FROZEN_HOLD`` of its ESC's
+  report period (a shorter one can come and go between two statuses of a quick rotor), sweep
+  ``FAST_FROZEN_MIN·max_rpm`` and the expected speed
   ``FAST_FROZEN_EXPECTED_MIN·max_rpm`` (the slowest accepted rotor would move that much, five
   times the flat tolerance). The run starts where the rotor stopped moving, not a fixed window
   before ``t``: a rotor that sticks is judged from its first flat status on. This holds only while
@@ -110,6 +112,9 @@ FAST_FROZEN_MIN = 0.05  # of max_rpm: the commands must sweep this much
 # of max_rpm (95 rpm of 3800, 5 x FAST_FROZEN_TOL): ... and the slowest accepted rotor's expected speed
 # (replay: 0.05 left a stuck rotor under a chattering command undetected for up to 3 s, 0.025 1.05 s)
 FAST_FROZEN_EXPECTED_MIN = 0.025
+# of its report period: the shortest a command must have been held to count in the sweep (a shorter one can come
+# and go between two statuses of a quick rotor; replay with irregular cycles: 0.5 and 0.75 each failed a healthy one)
+FAST_FROZEN_HOLD = 1.0
 FAST_FROZEN_TOL = 0.005  # of max_rpm (19 rpm of 3800): the most its rpm may move over that window (frozen)
 _CELLS = np.arange(LAG_CELLS)  # the candidate delays in cells (built once: the check runs every cycle)
 
@@ -497,12 +502,12 @@ class HealthMonitor:
         return all(m >= FOLLOW_SIBLINGS for m in moved)
 
     @staticmethod
-    def _lateness(tr: _Track) -> float | None:
+    def _lateness(tr: _Track) -> tuple[float, float] | None:
         """How much later than its usual the newest status came, s (a reader that was late, or a
         status that waited on the bus): over the statuses of the frozen check's window, on the line
         ``t = base + count·p`` of its ESC's fixed report period ``p`` (the median step between
         them) through the earliest of them, the newest one's lag behind the line minus their
-        median lag. None before two statuses."""
+        median lag; and that period, s. None before two statuses."""
         q = list(tr.rpms)
         steps = sorted((b[0] - a[0]) / (b[2] - a[2]) for a, b in zip(q[:-1], q[1:], strict=True) if b[2] > a[2])
         if not steps:
@@ -511,15 +516,16 @@ class HealthMonitor:
         t, _, c = q[-1]
         base = min(tj - cj * p for tj, _, cj in q)  # the earliest arrival line t = base + count·p
         late = sorted(tj - cj * p - base for tj, _, cj in q)
-        return max(0.0, t - c * p - base - late[len(late) // 2])
+        return max(0.0, t - c * p - base - late[len(late) // 2]), p
 
     def _frozen_fast(self, i: int, st, tr: _Track, d: float) -> str:
         """The fast frozen check (module docstring) at the siblings' delay ``d`` (s); "" when it
         passes or cannot judge. Needs the statuses recorded by :meth:`_frozen` first."""
         lim = self.limits
-        late = self._lateness(tr)
-        if late is None:
+        lp = self._lateness(tr)
+        if lp is None:
             return ""
+        late, period = lp
         tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - late - d - FAST_FROZEN_SPAN_S
         times: list[float] = []
         r_lo = r_hi = float(st.rpm)
@@ -552,7 +558,8 @@ class HealthMonitor:
             e_lo, e_hi = min(e_lo, e), max(e_hi, e)
             if sent < t0:  # sent at t0 (after the update that received that status) it cannot show yet
                 break
-            c_lo, c_hi = min(c_lo, c), max(c_hi, c)
+            if band[k][0] - sent >= FAST_FROZEN_HOLD * period - 1e-9:  # held: no quick rotor hides it between two
+                c_lo, c_hi = min(c_lo, c), max(c_hi, c)
         sweep = min(c_hi - c_lo, e_hi - e_lo)
         if not (c_hi - c_lo >= FAST_FROZEN_MIN * lim.max_rpm and e_hi - e_lo >= FAST_FROZEN_EXPECTED_MIN * lim.max_rpm):
             return ""
