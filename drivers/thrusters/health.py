@@ -113,8 +113,9 @@ FAST_FROZEN_MIN = 0.05  # of max_rpm: the commands must sweep this much
 # (replay: 0.05 left a stuck rotor under a chattering command undetected for up to 3 s, 0.025 1.05 s)
 FAST_FROZEN_EXPECTED_MIN = 0.025
 # of its report period: the shortest a command must have been held to count in the sweep (a shorter one can come
-# and go between two statuses of a quick rotor; replay with irregular cycles: 0.5 and 0.75 each failed a healthy one)
-FAST_FROZEN_HOLD = 1.0
+# and go between two statuses of a quick rotor: with none, irregular cycles failed 2 healthy ones in the replay;
+# a full period, which no failure needed, slowed fault-thruster-stuck flights to 0.49-1.65 s: cycles jitter around it)
+FAST_FROZEN_HOLD = 0.75
 FAST_FROZEN_TOL = 0.005  # of max_rpm (19 rpm of 3800): the most its rpm may move over that window (frozen)
 _CELLS = np.arange(LAG_CELLS)  # the candidate delays in cells (built once: the check runs every cycle)
 
