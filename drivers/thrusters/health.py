@@ -52,14 +52,26 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   at a delay longer than ``L`` (a plant far behind the clock), the band and frozen checks take
   that delay as their ``L``: the shortest one their average residual fits (a periodic command
   fits again a period later).
-  Part of it, the fast frozen check, is judged at the siblings' measured delay ``d`` (the end of
-  the first run of delays they accept, when their newest statuses fit it too) instead of the
-  floored ``L``. Over its statuses of ``[t − d − FAST_FROZEN_SPAN_S, t]`` (at least
-  ``FAST_FROZEN_STATUSES``), a rotor whose rpm moves at most ``FAST_FROZEN_TOL·max_rpm`` while the
-  commands sent since its oldest status and the expected speed both sweep ``FAST_FROZEN_MIN·max_rpm``
-  fails at once. This holds only while at least ``FOLLOW_SIBLINGS`` healthy siblings moved
-  between each pair of its statuses: a stale plant or reader freezes them all together. A stuck
-  ESC reports the same rpm, and the null-space probe (or the law) keeps its command moving.
+  Part of it, the fast frozen check, is judged on the bus's own timing instead of the floored
+  ``L``. Its *reach* R is how old a command a status read now may show: the bus's least latency
+  now (the longest of the siblings' newest statuses' shortest fitting delays: a plant behind the
+  clock shows there), a read period (the updates' mean interval), the ESC's report period and
+  ``FAST_FROZEN_SLACK_S`` of compute and transport. A rotor whose statuses over
+  ``[t − R − FAST_FROZEN_SPAN_S, t]`` (at least ``FAST_FROZEN_STATUSES``) move at most
+  ``FAST_FROZEN_TOL·max_rpm``, outside the dead band, fails at once when its newest status is
+  explained by NO command it may show: every band (command to slowest accepted speed) in force
+  over ``[t − R, t]`` lies ``FAST_FROZEN_MIN·max_rpm`` away from its rpm. A command that only
+  blipped away for a cycle, or chatters back to the rotor's speed, explains it: a status sampled
+  between two commands shows either, so a healthy rotor's statuses may skip one (that is what
+  failed healthy pairs in a soak, when the check took the siblings' delay d alone as the reach: d
+  ends where the siblings' commands last changed, since a held command fits every delay). The
+  check is judged only while the siblings' newest statuses fit a delay (``d`` is not None; a plant
+  falling behind does not) and at least ``FOLLOW_SIBLINGS`` healthy siblings moved between each
+  pair of its statuses: a stale plant or reader freezes them all together. A stuck ESC reports
+  the same rpm; the law (or the probe, with half-periods longer than R) moves its command away.
+  The slower ``rpm frozen`` check above also gives way to aliasing: it does not judge a rotor
+  whose command sat within ``FROZEN_MIN/2·max_rpm`` of its speed in half or more of the window's
+  updates.
 
 A thruster fails when it has been bad for ``fault_time_s`` (silence counts at once: its timeout
 or its missing periods are its debounce; so does the rpm lag check once ``FOLLOW_STATUSES``
@@ -100,6 +112,9 @@ FAST_FROZEN_SPAN_S = 0.25  # s: the frozen check's window at the siblings' delay
 FAST_FROZEN_STATUSES = 3  # statuses over it, at least
 FAST_FROZEN_MIN = 0.05  # of max_rpm: the command and the slowest accepted rotor must sweep this much
 FAST_FROZEN_TOL = 0.005  # of max_rpm (19 rpm of 3800): the most its rpm may move over that window (frozen)
+FAST_FROZEN_SLACK_S = 0.1  # s: compute and transport between a cycle and its command reaching the ESC, and
+# between a status and its read (the daemon's whole period at 10x: longer is an overrun, and the
+# siblings' statuses then do not fit their delay, which stops the check)
 _CELLS = np.arange(LAG_CELLS)  # the candidate delays in cells (built once: the check runs every cycle)
 
 
@@ -162,6 +177,7 @@ class _Track:
     snap: tuple | None = None  # every ESC's count when this one's last status was counted
     follow: str = ""  # the rpm lag verdict of the newest status
     sib_delay: float | None = None  # s: the siblings' measured command→status delay (the fast frozen check)
+    sib_first: float | None = None  # s: the longest of the siblings' newest statuses' shortest fitting delays
     # its newest statuses' residual at the siblings' delays / the threshold
     offs: deque = field(default_factory=lambda: deque(maxlen=FOLLOW_STATUSES))
     health: ThrusterHealth | None = None  # the last one handed out (reused while unchanged)
@@ -175,6 +191,8 @@ class HealthMonitor:
         self.limits = limits
         self._tracks = [_Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096)) for _ in range(n)]
         self._delta = math.nan  # the rpm lag check's cell, s (L/LAG_STEPS)
+        self._interval = 0.0  # s between updates (mean of recent ones): how often statuses are read
+        self._t_update: float | None = None
         self._status: Sequence[Any] = [None] * n  # the statuses of the update being judged
         self._lag_reset()
 
@@ -196,6 +214,10 @@ class HealthMonitor:
             Floor on the status timeout, s (a sped-up clock's scheduling floor).
         """
         lim = self.limits
+        if self._t_update is not None and 0.0 < now - self._t_update <= 1.0:
+            step = now - self._t_update
+            self._interval = step if self._interval == 0.0 else self._interval + 0.2 * (step - self._interval)
+        self._t_update = now
         timeout = max(lim.status_timeout_s, min_timeout)
         latency = min(max(lim.status_latency_s, min_timeout), timeout)
         delta = latency / LAG_STEPS
@@ -369,6 +391,10 @@ class HealthMonitor:
             )
             # per rotor, its newest status's best residual at delays up to each cell (NaN: no history)
             best_upto = np.minimum.accumulate(np.nan_to_num(self._resid, nan=np.inf), axis=1)
+            # per rotor, the shortest delay its newest status fits at (cells; -1: none): the bus's
+            # latency is at least that for every status on it (they share one bus and one reader)
+            fits = best_upto <= LAG_ACCEPT * lim.max_rpm
+            need = np.where(fits.any(axis=1), fits.argmax(axis=1), -1)
             for j, (i, r_j) in enumerate(zip(rows, ratio.tolist(), strict=True)):
                 d = self._sibling_delay(accepted[j], n[j], delta)
                 if d is not None:  # their newest statuses must fit it too (a plant falling behind does not)
@@ -378,6 +404,13 @@ class HealthMonitor:
                     if not (sib.any() and fit[sib].mean() <= LAG_ACCEPT * lim.max_rpm):
                         d = None
                 tracks[i].sib_delay = d
+                # the longest of the siblings' shortest fits: the bus's latency now, at least
+                if d is None:
+                    tracks[i].sib_first = None
+                else:
+                    sib = judged.copy()
+                    sib[i] = False
+                    tracks[i].sib_first = float(max(0, need[sib].max(initial=0))) * delta
                 q = tracks[i].offs
                 q.append(r_j)
                 last = list(q)
@@ -392,7 +425,7 @@ class HealthMonitor:
             self._lag = 0.0
             for i in rows:
                 tracks[i].offs.append(0.0)
-                tracks[i].sib_delay = None
+                tracks[i].sib_delay = tracks[i].sib_first = None
         for i, v in zip(rows, verdicts, strict=True):
             tracks[i].follow = v
 
@@ -436,7 +469,10 @@ class HealthMonitor:
         c_lo = e_lo = math.inf
         c_hi = e_hi = -math.inf
         t_judged = st.t - latency
-        for t, _, _, c, e in reversed(tr.band):
+        r_mid = 0.5 * (max(v for _, v in q) + min(v for _, v in q))
+        margin = 0.5 * FROZEN_MIN * lim.max_rpm
+        near = judged = 0  # band entries judged, and those within margin of the rotor's speed
+        for t, lo, hi, c, e in reversed(tr.band):
             if t <= t_judged:  # what the newest status reflects, whatever its latency up to L (min/max by hand)
                 if c < c_lo:
                     c_lo = c
@@ -446,8 +482,13 @@ class HealthMonitor:
                     e_lo = e
                 if e > e_hi:
                     e_hi = e
+                judged += 1
+                if lo - margin <= r_mid <= hi + margin:
+                    near += 1
             if t <= start:
                 break
+        if 2 * near >= judged:
+            return ""  # the command sat at its speed half the time or more: a status sampled there shows it
         # the command must move (a quick rotor settles while the slow expected speed still drifts)
         # and the slowest accepted rotor would follow it by the expected speed's sweep
         sweep = min(c_hi - c_lo, e_hi - e_lo)
@@ -488,7 +529,16 @@ class HealthMonitor:
         """The fast frozen check (module docstring) at the siblings' delay ``d`` (s); "" when it
         passes or cannot judge. Needs the statuses recorded by :meth:`_frozen` first."""
         lim = self.limits
-        tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - d - FAST_FROZEN_SPAN_S
+        # how old a command a status read now may show (its reach): the bus's least latency (the
+        # shortest delay the siblings accept: a plant behind the clock shows there), then the
+        # newest status up to a report period old, the newest command the ESC had then up to a
+        # read (command) period older, and FAST_FROZEN_SLACK_S of compute and transport. Not d:
+        # the siblings' accepted delays end where their commands last changed (a held command fits
+        # every delay), so d measures that age more than the bus's latency; it gates the check
+        # (None while the siblings' newest statuses fit no delay: a plant falling behind)
+        period = tr.period if tr.period is not None else self._interval
+        reach = (tr.sib_first or 0.0) + self._interval + period + FAST_FROZEN_SLACK_S
+        tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - reach - FAST_FROZEN_SPAN_S
         times: list[float] = []
         r_lo = r_hi = float(st.rpm)
         for t, v in reversed(tr.rpms):  # newest first; a healthy rotor moves: out after a status or two
@@ -500,34 +550,32 @@ class HealthMonitor:
             times.append(t)
         if len(times) < FAST_FROZEN_STATUSES:
             return ""
-        times.reverse()
-        t0, t1 = times[0], st.t - d
-        # a band entry holds the command sent at the previous update (the entry before it): the
-        # commands sent over [t0, t1], which the oldest status cannot show yet and the newest must
-        # (a rotor still on its way to an older one at t0 may pass the same speed twice), and the
-        # slowest accepted rotor's expected speed from the one in force at t0 on
-        c_lo = e_lo = math.inf
-        c_hi = e_hi = -math.inf
-        band = tr.band
-        for k in range(len(band) - 1, 0, -1):
-            sent = band[k - 1][0]
-            if sent > t1:
-                continue
-            _, _, _, c, e = band[k]
-            e_lo, e_hi = min(e_lo, e), max(e_hi, e)
-            if sent < t0:  # sent at t0 (after the update that received that status) it cannot show yet
-                break
-            c_lo, c_hi = min(c_lo, c), max(c_hi, c)
-        sweep = min(c_hi - c_lo, e_hi - e_lo)
-        if not sweep >= FAST_FROZEN_MIN * lim.max_rpm:
-            return ""
-        if r_hi - r_lo >= FROZEN_RATIO * sweep:
-            return ""
         if max(abs(r_lo), abs(r_hi)) < 0.5 * FROZEN_MIN * lim.max_rpm:
             return ""  # it stands (the ESC's dead band)
+        # the newest status must be explained by no command it may show: every band (command to
+        # its slowest accepted spin-up) in force over [st.t − reach, st.t] lies FAST_FROZEN_MIN away
+        # from its rpm. A command that only blipped away, or chatters back to the rotor's speed,
+        # explains it: a status sampled between two commands shows either (aliasing, not a fault).
+        # A band entry holds the command sent at the previous update (the entry before it).
+        r, margin = 0.5 * (r_lo + r_hi), FAST_FROZEN_MIN * lim.max_rpm
+        band, start = tr.band, st.t - reach
+        c_lo = math.inf
+        c_hi = -math.inf
+        for k in range(len(band) - 1, 0, -1):
+            sent = band[k - 1][0]
+            if sent > st.t:
+                continue
+            _, lo, hi, c, _ = band[k]
+            if lo - margin <= r <= hi + margin:
+                return ""  # this command explains it
+            c_lo, c_hi = min(c_lo, c), max(c_hi, c)
+            if sent <= start:  # the one in force at the reach's start: done
+                break
+        else:
+            return ""  # no history back to the reach's start
         if not self._siblings_moving(i, times):
             return ""  # they all stand: the plant or the reader, not this rotor
-        return f"frozen at {st.rpm} while the command swept {c_lo:.0f}..{c_hi:.0f}"
+        return f"frozen at {st.rpm} while every command it may show was {c_lo:.0f}..{c_hi:.0f}"
 
     def _judge(self, now: float, i: int, st, tr: _Track, timeout: float, latency: float, counts: tuple) -> str:
         lim = self.limits

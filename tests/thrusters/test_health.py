@@ -490,15 +490,15 @@ def test_the_rpm_lag_check_warns_nothing_before_any_history():
     assert all(x.ok for x in h[1:])
 
 
-def _probed(level_N: float, amplitude_N: float):
+def _probed(level_N: float, amplitude_N: float, hz: float = 2.5):
     """Commands (normalised, 8) of a steady demand of ``level_N`` on every thruster plus the
-    null-space probe (autopilot.control.probe) of ``amplitude_N`` at 2.5 Hz, through the curve."""
+    null-space probe (autopilot.control.probe) of ``amplitude_N`` at ``hz``, through the curve."""
     from autopilot.control.allocation import cyclops_B
     from autopilot.control.probe import NullProbe
     from drivers.thrusters.curve import ThrustCurve
 
     curve = ThrustCurve(max_forward_N=50.0, max_reverse_N=50.0)
-    probe = NullProbe(cyclops_B(0.58, math.radians(115.5)), amplitude_N, 2.5, 0.1)
+    probe = NullProbe(cyclops_B(0.58, math.radians(115.5)), amplitude_N, hz, 0.1)
 
     def commands(t):
         u = [level_N] * 8
@@ -514,17 +514,24 @@ def test_a_rotor_stuck_under_a_steady_demand_is_caught_only_with_the_probe(min_t
     """The demand stands (station keeping in calm water): a rotor stuck at 2 s delivers what it
     is commanded and nothing on the bus differs, so without excitation it is never caught. With
     the null-space probe every rotor's command swings, the siblings follow and show their
-    delay, and the stuck one is caught ("rpm lag: frozen") within one probe period (0.4 s) plus
-    the status lag, whatever the clock's floor."""
-    for amplitude, caught in ((0.0, False), (5.0, True)):
-        plant = _Plant([0.1] * 8, lambda t: 0.1, stuck=(0, 2.0))
+    delay, and the stuck one is caught ("rpm lag: frozen") once a half-period of the probe has
+    held its command away from it for longer than the fast check's reach (the siblings' delay,
+    a read and a report period: a status may show any command of that span): at 1 Hz within a
+    probe period (1 s) plus the status lag, whatever the clock's floor. At 2.5 Hz each half
+    (0.2 s) is shorter than the reach, and the other half explains the stuck rotor's speed.
+    (Before the reach, the check judged on the siblings' delay alone and failed healthy rotors
+    whose statuses skipped a one-cycle command: the soak's false failures.)"""
+    for amplitude, hz, caught in ((0.0, 1.0, False), (5.0, 2.5, False), (10.0, 1.0, True)):
+        # rotors at the slowest accepted spin-up: still moving a half-period after each flip (the
+        # check judges only while the siblings move, which proves the plant runs)
+        plant = _Plant([LIM.rpm_tau_s] * 8, lambda t: 0.1, stuck=(0, 2.0))
         failed_at = None
-        for t, h in _fly(plant, _probed(20.0, amplitude), 6.0, min_timeout):
+        for t, h in _fly(plant, _probed(20.0, amplitude, hz), 6.0, min_timeout):
             assert all(x.ok for x in h[1:]), (amplitude, t, h)
             if failed_at is None and not h[0].ok:
                 failed_at, reason = t, h[0].reason
         if caught:
-            assert failed_at is not None and failed_at <= 2.0 + 0.4 + 0.1 + 1e-9, failed_at
+            assert failed_at is not None and failed_at <= 2.0 + 1.0 + 0.1 + 1e-9, failed_at
             assert reason.startswith("rpm lag"), reason
         else:
             assert failed_at is None, (failed_at, reason)
@@ -547,3 +554,28 @@ def test_healthy_rotors_under_the_probe_with_jittering_delivery_are_never_judged
 
     for t, h in _fly(plant, commands, 20.0, min_timeout):
         assert all(x.ok for x in h), (t, h)
+
+
+@pytest.mark.parametrize("min_timeout", [0.0, 1.0])
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("p_late", [0.1, 0.3, 0.5])
+def test_statuses_that_skip_a_one_cycle_command_fail_no_rotor(p_late, seed, min_timeout):
+    """The soak's false failures ("frozen at -332 while the command swept -332..461", 17 in 3 h at
+    10x, thruster pairs lost, the vehicle surfaced): the vectored four chatter across the dead
+    band, -332 rpm with a one-cycle blip to +461 now and then; each status shows the command of
+    one cycle ago, or (``p_late``: a status emitted just before the command arrived) of two. A
+    status then skips a blip, and three in a row may all read -332 while the commands swept to
+    +461: every one of them is explained by a command it may show, so no rotor is frozen."""
+    import random
+
+    rng = random.Random(seed)
+    plant = _Plant([0.01] * 8, lambda t: 0.15 if rng.random() < p_late else 0.05)
+
+    def commands(t):
+        u = _sweep(t)
+        for e in (2, 3, 4, 5):
+            u[e] = 461 / 3800 if rng.random() < 0.3 else -332 / 3800
+        return u
+
+    for t, h in _fly(plant, commands, 60.0, min_timeout):
+        assert all(x.ok for x in h), (t, [x.reason for x in h if not x.ok])
