@@ -30,7 +30,9 @@ Printed per setting:
   transport jitter (``jitter``, s), late daemon cycles (``late``: each poll up to that much late),
   and plant stalls of 0.6 s simulated every 10 s (no plant step, so no status and no command
   obeyed, then the missed time integrated in one step under the latest command, as the SITL's
-  plant does). Any failed thruster is a false failure.
+  plant does); and the soak's aliasing case (``aliasing``: each status one report period late
+  with probability 0.3, and the vectored four's commands replaced by dead-band chatter, -332 rpm
+  with one-cycle blips to +461 rpm). Any failed thruster is a false failure.
 
 ``--set NAME=VALUE`` overrides a constant of :mod:`drivers.thrusters.health` for the run (to
 compare candidates). Not a test: it measures (speed of detection on many instants goes here, not
@@ -77,6 +79,8 @@ class Setting:
     late: float = 0.0  # extra random lateness of each daemon cycle, uniform [0, late]
     stall_every: float = 0.0  # a plant stall of stall_s every this many s (0: none)
     stall_s: float = 0.6
+    p_late: float = 0.0  # each status frame one report period later with this probability (aliasing)
+    blips: bool = False  # the vectored four chatter across the dead band: -332 rpm, +461 for one cycle (30 %)
     stall_first: float = 7.0  # s after the replay's start (a stuck replay starts 8 s before its fault)
 
 
@@ -136,6 +140,8 @@ class Bus:
                 burst = s.st_lat + (self.rng.uniform(0.0, s.jitter) if s.jitter > 0 else 0.0)
                 for e in range(8):  # one frame per ESC; a bus delivers each ESC's frames in order
                     lat = burst + (self.rng.uniform(0.0, s.spread) if s.spread > 0 else 0.0)
+                    if s.p_late > 0 and self.rng.random() < s.p_late:
+                        lat += 1.0 / s.status_hz  # emitted just before the command came: it shows the one before
                     self.arrive[e] = max(self.arrive[e], p + lat)
                     self.out.append((self.arrive[e], e, int(rpm[e])))
 
@@ -198,6 +204,10 @@ def fly(
         if stuck is not None and now > tf + 3.0:
             return None, false
         sent = u[i]
+        if s.blips:  # the soak's aliasing case (tests/thrusters/test_health.py, one-cycle command blips)
+            sent = sent.copy()
+            for e in (2, 3, 4, 5):
+                sent[e] = (461.0 if rng.random() < 0.3 else -332.0) / OPTS.max_rpm
         bus.send(now, sent)
     return None, false
 
@@ -217,11 +227,13 @@ def settings(speedup: float) -> list[Setting]:
             Setting(f"{speedup:g}x late 0.1 s", floor, late=0.1),
             Setting(f"{speedup:g}x late 0.3 s + jitter", floor, late=0.3, jitter=0.1, spread=0.02),
             Setting(f"{speedup:g}x stall 0.6 s", floor, stall_every=10.0),
+            Setting(f"{speedup:g}x aliasing", floor, p_late=0.3, blips=True),
         ]
     return [
         Setting("1x", 0.0, cmd_lat=0.002, st_lat=0.002),
         Setting("1x jitter 0.05 s", 0.0, cmd_lat=0.002, st_lat=0.002, jitter=0.05, spread=0.005),
         Setting("1x late 0.05 s", 0.0, cmd_lat=0.002, st_lat=0.002, late=0.05),
+        Setting("1x aliasing", 0.0, cmd_lat=0.002, st_lat=0.002, p_late=0.3, blips=True),
     ]
 
 

@@ -52,24 +52,26 @@ commanded it. It is *bad* when any of these holds (the reason names the first on
   at a delay longer than ``L`` (a plant far behind the clock), the band and frozen checks take
   that delay as their ``L``: the shortest one their average residual fits (a periodic command
   fits again a period later).
-  Part of it, the fast frozen check, is judged at the siblings' measured delay ``d`` (the end of
-  the first run of delays they accept, when their newest statuses fit it too) instead of the
-  floored ``L``. It takes the run of the rotor's newest statuses that stay within
-  ``FAST_FROZEN_TOL·max_rpm`` of each other and miss none (their ``seq`` steps by one: a status the
-  reader overwrote may have shown a move), back to ``t − λ − d − FAST_FROZEN_SPAN_S``; ``λ`` is how
-  much later than usual the newest status came (its lag behind the line of its ESC's own report
-  period, minus their median lag: a late status shows the commands sent ``d`` before it was sent,
-  not received). With at least ``FAST_FROZEN_STATUSES`` of them, from ``t0`` (the oldest), the
-  rotor fails at once when the commands sent over ``[t0, t − λ − d]`` (which its oldest status
-  cannot show yet and its newest must), each held for at least ``FAST_FROZEN_HOLD`` of its ESC's
-  report period (a shorter one can come and go between two statuses of a quick rotor), sweep
-  ``FAST_FROZEN_MIN·max_rpm`` and the expected speed
-  ``FAST_FROZEN_EXPECTED_MIN·max_rpm`` (the slowest accepted rotor would move that much, five
-  times the flat tolerance). The run starts where the rotor stopped moving, not a fixed window
-  before ``t``: a rotor that sticks is judged from its first flat status on. This holds only while
-  at least ``FOLLOW_SIBLINGS`` healthy siblings moved between each pair of its statuses: a stale
-  plant or reader freezes them all together. A stuck ESC reports the same rpm, and the null-space
-  probe (or the law) keeps its command moving.
+  Part of it, the fast frozen check, is judged on the bus's own timing instead of the floored
+  ``L``. Its *reach* R is how old a command a status read now may show: the bus's least latency
+  now (the longest of the siblings' newest statuses' shortest fitting delays: a plant behind the
+  clock shows there), a read period (the updates' mean interval), the ESC's report period and
+  ``FAST_FROZEN_SLACK_S`` of compute and transport. A rotor whose statuses over
+  ``[t − R − FAST_FROZEN_SPAN_S, t]`` (at least ``FAST_FROZEN_STATUSES``) move at most
+  ``FAST_FROZEN_TOL·max_rpm``, outside the dead band, fails at once when its newest status is
+  explained by NO command it may show: every band (command to slowest accepted speed) in force
+  over ``[t − R, t]`` lies ``FAST_FROZEN_MIN·max_rpm`` away from its rpm. A command that only
+  blipped away for a cycle, or chatters back to the rotor's speed, explains it: a status sampled
+  between two commands shows either, so a healthy rotor's statuses may skip one (that is what
+  failed healthy pairs in a soak, when the check took the siblings' delay d alone as the reach: d
+  ends where the siblings' commands last changed, since a held command fits every delay). The
+  check is judged only while the siblings' newest statuses fit a delay (``d`` is not None; a plant
+  falling behind does not) and at least ``FOLLOW_SIBLINGS`` healthy siblings moved between each
+  pair of its statuses: a stale plant or reader freezes them all together. A stuck ESC reports
+  the same rpm; the law (or the probe, with half-periods longer than R) moves its command away.
+  The slower ``rpm frozen`` check above also gives way to aliasing: it does not judge a rotor
+  whose command sat within ``FROZEN_MIN/2·max_rpm`` of its speed in half or more of the window's
+  updates.
 
 A thruster fails when it has been bad for ``fault_time_s`` (silence counts at once: its timeout
 or its missing periods are its debounce; so does the rpm lag check once ``FOLLOW_STATUSES``
@@ -106,17 +108,13 @@ FOLLOW_MIN = 0.08  # of max_rpm: the smallest residual judged (304 rpm of 3800)
 FOLLOW_NOISE = 4.0  # ... and at least this many times the siblings' mean residual
 FOLLOW_SIBLINGS = 3  # judged siblings needed to judge a rotor against them
 FOLLOW_STATUSES = 2  # consecutive statuses off at the siblings' delay: the rpm lag check's debounce
-FAST_FROZEN_SPAN_S = 0.25  # s: how far before t − λ − d its run of flat statuses may reach (no clock floor)
+FAST_FROZEN_SPAN_S = 0.25  # s: the frozen check's window at the siblings' delay (no clock floor)
 FAST_FROZEN_STATUSES = 3  # statuses over it, at least
-FAST_FROZEN_MIN = 0.05  # of max_rpm: the commands must sweep this much
-# of max_rpm (95 rpm of 3800, 5 x FAST_FROZEN_TOL): ... and the slowest accepted rotor's expected speed
-# (replay: 0.05 left a stuck rotor under a chattering command undetected for up to 3 s, 0.025 1.05 s)
-FAST_FROZEN_EXPECTED_MIN = 0.025
-# of its report period: the shortest a command must have been held to count in the sweep (a shorter one can come
-# and go between two statuses of a quick rotor: with none, irregular cycles failed 2 healthy ones in the replay;
-# a full period, which no failure needed, slowed fault-thruster-stuck flights to 0.49-1.65 s: cycles jitter around it)
-FAST_FROZEN_HOLD = 0.75
+FAST_FROZEN_MIN = 0.05  # of max_rpm: the command and the slowest accepted rotor must sweep this much
 FAST_FROZEN_TOL = 0.005  # of max_rpm (19 rpm of 3800): the most its rpm may move over that window (frozen)
+FAST_FROZEN_SLACK_S = 0.1  # s: compute and transport between a cycle and its command reaching the ESC, and
+# between a status and its read (the daemon's whole period at 10x: longer is an overrun, and the
+# siblings' statuses then do not fit their delay, which stops the check)
 _CELLS = np.arange(LAG_CELLS)  # the candidate delays in cells (built once: the check runs every cycle)
 
 
@@ -171,8 +169,7 @@ class _Track:
     failures: int = 0
     # (t, lo, hi, command, expected) rpm per update: the history a status may reflect
     band: deque = field(default_factory=deque)
-    # (t, rpm, count) of the distinct statuses of the frozen check's window (count: ``count`` then)
-    rpms: deque = field(default_factory=deque)
+    rpms: deque = field(default_factory=deque)  # (t, rpm) of the distinct statuses of the frozen check's window
     st_t: float | None = None  # receive time of the last status counted
     st_seq: int = 0  # its seq
     count: int = 0  # statuses counted (seq steps; 1 per new status without seq)
@@ -180,6 +177,7 @@ class _Track:
     snap: tuple | None = None  # every ESC's count when this one's last status was counted
     follow: str = ""  # the rpm lag verdict of the newest status
     sib_delay: float | None = None  # s: the siblings' measured command→status delay (the fast frozen check)
+    sib_first: float | None = None  # s: the longest of the siblings' newest statuses' shortest fitting delays
     # its newest statuses' residual at the siblings' delays / the threshold
     offs: deque = field(default_factory=lambda: deque(maxlen=FOLLOW_STATUSES))
     health: ThrusterHealth | None = None  # the last one handed out (reused while unchanged)
@@ -193,6 +191,8 @@ class HealthMonitor:
         self.limits = limits
         self._tracks = [_Track(errors=deque(), band=deque(maxlen=4096), rpms=deque(maxlen=4096)) for _ in range(n)]
         self._delta = math.nan  # the rpm lag check's cell, s (L/LAG_STEPS)
+        self._interval = 0.0  # s between updates (mean of recent ones): how often statuses are read
+        self._t_update: float | None = None
         self._status: Sequence[Any] = [None] * n  # the statuses of the update being judged
         self._lag_reset()
 
@@ -214,6 +214,10 @@ class HealthMonitor:
             Floor on the status timeout, s (a sped-up clock's scheduling floor).
         """
         lim = self.limits
+        if self._t_update is not None and 0.0 < now - self._t_update <= 1.0:
+            step = now - self._t_update
+            self._interval = step if self._interval == 0.0 else self._interval + 0.2 * (step - self._interval)
+        self._t_update = now
         timeout = max(lim.status_timeout_s, min_timeout)
         latency = min(max(lim.status_latency_s, min_timeout), timeout)
         delta = latency / LAG_STEPS
@@ -387,6 +391,10 @@ class HealthMonitor:
             )
             # per rotor, its newest status's best residual at delays up to each cell (NaN: no history)
             best_upto = np.minimum.accumulate(np.nan_to_num(self._resid, nan=np.inf), axis=1)
+            # per rotor, the shortest delay its newest status fits at (cells; -1: none): the bus's
+            # latency is at least that for every status on it (they share one bus and one reader)
+            fits = best_upto <= LAG_ACCEPT * lim.max_rpm
+            need = np.where(fits.any(axis=1), fits.argmax(axis=1), -1)
             for j, (i, r_j) in enumerate(zip(rows, ratio.tolist(), strict=True)):
                 d = self._sibling_delay(accepted[j], n[j], delta)
                 if d is not None:  # their newest statuses must fit it too (a plant falling behind does not)
@@ -396,6 +404,13 @@ class HealthMonitor:
                     if not (sib.any() and fit[sib].mean() <= LAG_ACCEPT * lim.max_rpm):
                         d = None
                 tracks[i].sib_delay = d
+                # the longest of the siblings' shortest fits: the bus's latency now, at least
+                if d is None:
+                    tracks[i].sib_first = None
+                else:
+                    sib = judged.copy()
+                    sib[i] = False
+                    tracks[i].sib_first = float(max(0, need[sib].max(initial=0))) * delta
                 q = tracks[i].offs
                 q.append(r_j)
                 last = list(q)
@@ -410,7 +425,7 @@ class HealthMonitor:
             self._lag = 0.0
             for i in rows:
                 tracks[i].offs.append(0.0)
-                tracks[i].sib_delay = None
+                tracks[i].sib_delay = tracks[i].sib_first = None
         for i, v in zip(rows, verdicts, strict=True):
             tracks[i].follow = v
 
@@ -444,7 +459,7 @@ class HealthMonitor:
         w = latency + FROZEN_SPAN_S
         q = tr.rpms
         if not q or q[-1][0] != st.t:
-            q.append((st.t, st.rpm, tr.count))
+            q.append((st.t, st.rpm))
         # the window ends at the newest status, not now: a status that has not come yet shows nothing
         while q and q[0][0] < st.t - w:
             q.popleft()
@@ -454,7 +469,10 @@ class HealthMonitor:
         c_lo = e_lo = math.inf
         c_hi = e_hi = -math.inf
         t_judged = st.t - latency
-        for t, _, _, c, e in reversed(tr.band):
+        r_mid = 0.5 * (max(v for _, v in q) + min(v for _, v in q))
+        margin = 0.5 * FROZEN_MIN * lim.max_rpm
+        near = judged = 0  # band entries judged, and those within margin of the rotor's speed
+        for t, lo, hi, c, e in reversed(tr.band):
             if t <= t_judged:  # what the newest status reflects, whatever its latency up to L (min/max by hand)
                 if c < c_lo:
                     c_lo = c
@@ -464,14 +482,19 @@ class HealthMonitor:
                     e_lo = e
                 if e > e_hi:
                     e_hi = e
+                judged += 1
+                if lo - margin <= r_mid <= hi + margin:
+                    near += 1
             if t <= start:
                 break
+        if 2 * near >= judged:
+            return ""  # the command sat at its speed half the time or more: a status sampled there shows it
         # the command must move (a quick rotor settles while the slow expected speed still drifts)
         # and the slowest accepted rotor would follow it by the expected speed's sweep
         sweep = min(c_hi - c_lo, e_hi - e_lo)
         if not sweep >= FROZEN_MIN * lim.max_rpm:
             return ""
-        r = [x[1] for x in q]
+        r = [v for _, v in q]
         if max(r) - min(r) >= FROZEN_RATIO * sweep or max(abs(v) for v in r) < 0.5 * FROZEN_MIN * lim.max_rpm:
             return ""  # it follows; or it stands (the ESC's dead band; a rotor stuck there pushes ~nothing)
         return f"rpm frozen at {st.rpm} while the command swept {e_lo:.0f}..{e_hi:.0f}"
@@ -486,7 +509,7 @@ class HealthMonitor:
             st = self._status[j]
             if j == me or st is None or not tr.ok:
                 continue
-            pts = [x[:2] for x in tr.rpms if x[0] != st.t]
+            pts = [x for x in tr.rpms if x[0] != st.t]
             pts.append((st.t, st.rpm))
             at = []
             for t in times:  # its rpm as of each of my statuses (its newest status not after it)
@@ -502,75 +525,57 @@ class HealthMonitor:
                     moved[k] += 1
         return all(m >= FOLLOW_SIBLINGS for m in moved)
 
-    @staticmethod
-    def _lateness(tr: _Track) -> tuple[float, float] | None:
-        """How much later than its usual the newest status came, s (a reader that was late, or a
-        status that waited on the bus): over the statuses of the frozen check's window, on the line
-        ``t = base + count·p`` of its ESC's fixed report period ``p`` (the median step between
-        them) through the earliest of them, the newest one's lag behind the line minus their
-        median lag; and that period, s. None before two statuses."""
-        q = list(tr.rpms)
-        steps = sorted((b[0] - a[0]) / (b[2] - a[2]) for a, b in zip(q[:-1], q[1:], strict=True) if b[2] > a[2])
-        if not steps:
-            return None
-        p = steps[len(steps) // 2]  # its period: the median step (a late status lengthens one or two)
-        t, _, c = q[-1]
-        base = min(tj - cj * p for tj, _, cj in q)  # the earliest arrival line t = base + count·p
-        late = sorted(tj - cj * p - base for tj, _, cj in q)
-        return max(0.0, t - c * p - base - late[len(late) // 2]), p
-
     def _frozen_fast(self, i: int, st, tr: _Track, d: float) -> str:
         """The fast frozen check (module docstring) at the siblings' delay ``d`` (s); "" when it
         passes or cannot judge. Needs the statuses recorded by :meth:`_frozen` first."""
         lim = self.limits
-        lp = self._lateness(tr)
-        if lp is None:
-            return ""
-        late, period = lp
-        tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - late - d - FAST_FROZEN_SPAN_S
+        # how old a command a status read now may show (its reach): the bus's least latency (the
+        # shortest delay the siblings accept: a plant behind the clock shows there), then the
+        # newest status up to a report period old, the newest command the ESC had then up to a
+        # read (command) period older, and FAST_FROZEN_SLACK_S of compute and transport. Not d:
+        # the siblings' accepted delays end where their commands last changed (a held command fits
+        # every delay), so d measures that age more than the bus's latency; it gates the check
+        # (None while the siblings' newest statuses fit no delay: a plant falling behind)
+        period = tr.period if tr.period is not None else self._interval
+        reach = (tr.sib_first or 0.0) + self._interval + period + FAST_FROZEN_SLACK_S
+        tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - reach - FAST_FROZEN_SPAN_S
         times: list[float] = []
         r_lo = r_hi = float(st.rpm)
-        newer = tr.count
-        for t, v, c in reversed(tr.rpms):  # newest first: the run of flat statuses that ends with the newest
-            if t < cut or newer - c > 1:  # ... and misses none (one the reader overwrote may have moved)
+        for t, v in reversed(tr.rpms):  # newest first; a healthy rotor moves: out after a status or two
+            if t < cut:
                 break
-            lo, hi = min(r_lo, v), max(r_hi, v)
-            if hi - lo > tol:
-                break
-            r_lo, r_hi, newer = lo, hi, c
+            r_lo, r_hi = min(r_lo, v), max(r_hi, v)
+            if r_hi - r_lo > tol:
+                return ""
             times.append(t)
         if len(times) < FAST_FROZEN_STATUSES:
             return ""
-        times.reverse()
-        # the newest status reflects the commands sent up to d before it was SENT: it came ``late``
-        t0, t1 = times[0], st.t - late - d
-        # a band entry holds the command sent at the previous update (the entry before it): the
-        # commands sent over [t0, t1], which the oldest status cannot show yet and the newest must
-        # (a rotor still on its way to an older one at t0 may pass the same speed twice), and the
-        # slowest accepted rotor's expected speed from the one in force at t0 on
-        c_lo = e_lo = math.inf
-        c_hi = e_hi = -math.inf
-        band = tr.band
-        for k in range(len(band) - 1, 0, -1):
-            sent = band[k - 1][0]
-            if sent > t1:
-                continue
-            _, _, _, c, e = band[k]
-            e_lo, e_hi = min(e_lo, e), max(e_hi, e)
-            if sent < t0:  # sent at t0 (after the update that received that status) it cannot show yet
-                break
-            if band[k][0] - sent >= FAST_FROZEN_HOLD * period - 1e-9:  # held: no quick rotor hides it between two
-                c_lo, c_hi = min(c_lo, c), max(c_hi, c)
-        sweep = min(c_hi - c_lo, e_hi - e_lo)
-        if not (c_hi - c_lo >= FAST_FROZEN_MIN * lim.max_rpm and e_hi - e_lo >= FAST_FROZEN_EXPECTED_MIN * lim.max_rpm):
-            return ""
-        if r_hi - r_lo >= FROZEN_RATIO * sweep:
-            return ""
         if max(abs(r_lo), abs(r_hi)) < 0.5 * FROZEN_MIN * lim.max_rpm:
             return ""  # it stands (the ESC's dead band)
+        # the newest status must be explained by no command it may show: every band (command to
+        # its slowest accepted spin-up) in force over [st.t − reach, st.t] lies FAST_FROZEN_MIN away
+        # from its rpm. A command that only blipped away, or chatters back to the rotor's speed,
+        # explains it: a status sampled between two commands shows either (aliasing, not a fault).
+        # A band entry holds the command sent at the previous update (the entry before it).
+        r, margin = 0.5 * (r_lo + r_hi), FAST_FROZEN_MIN * lim.max_rpm
+        band, start = tr.band, st.t - reach
+        c_lo = math.inf
+        c_hi = -math.inf
+        for k in range(len(band) - 1, 0, -1):
+            sent = band[k - 1][0]
+            if sent > st.t:
+                continue
+            _, lo, hi, c, _ = band[k]
+            if lo - margin <= r <= hi + margin:
+                return ""  # this command explains it
+            c_lo, c_hi = min(c_lo, c), max(c_hi, c)
+            if sent <= start:  # the one in force at the reach's start: done
+                break
+        else:
+            return ""  # no history back to the reach's start
         if not self._siblings_moving(i, times):
             return ""  # they all stand: the plant or the reader, not this rotor
-        return f"frozen at {st.rpm} while the command swept {c_lo:.0f}..{c_hi:.0f}"
+        return f"frozen at {st.rpm} while every command it may show was {c_lo:.0f}..{c_hi:.0f}"
 
     def _judge(self, now: float, i: int, st, tr: _Track, timeout: float, latency: float, counts: tuple) -> str:
         lim = self.limits
