@@ -87,6 +87,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -169,7 +170,7 @@ class _Track:
     failures: int = 0
     # (t, lo, hi, command, expected) rpm per update: the history a status may reflect
     band: deque = field(default_factory=deque)
-    rpms: deque = field(default_factory=deque)  # (t, rpm) of the distinct statuses of the frozen check's window
+    rpms: deque = field(default_factory=deque)  # (t, rpm, count) of the distinct statuses of the frozen check's window
     st_t: float | None = None  # receive time of the last status counted
     st_seq: int = 0  # its seq
     count: int = 0  # statuses counted (seq steps; 1 per new status without seq)
@@ -459,7 +460,7 @@ class HealthMonitor:
         w = latency + FROZEN_SPAN_S
         q = tr.rpms
         if not q or q[-1][0] != st.t:
-            q.append((st.t, st.rpm))
+            q.append((st.t, st.rpm, tr.count))
         # the window ends at the newest status, not now: a status that has not come yet shows nothing
         while q and q[0][0] < st.t - w:
             q.popleft()
@@ -469,7 +470,7 @@ class HealthMonitor:
         c_lo = e_lo = math.inf
         c_hi = e_hi = -math.inf
         t_judged = st.t - latency
-        r_mid = 0.5 * (max(v for _, v in q) + min(v for _, v in q))
+        r_mid = 0.5 * (max(x[1] for x in q) + min(x[1] for x in q))
         margin = 0.5 * FROZEN_MIN * lim.max_rpm
         near = judged = 0  # band entries judged, and those within margin of the rotor's speed
         for t, lo, hi, c, e in reversed(tr.band):
@@ -494,7 +495,7 @@ class HealthMonitor:
         sweep = min(c_hi - c_lo, e_hi - e_lo)
         if not sweep >= FROZEN_MIN * lim.max_rpm:
             return ""
-        r = [v for _, v in q]
+        r = [x[1] for x in q]
         if max(r) - min(r) >= FROZEN_RATIO * sweep or max(abs(v) for v in r) < 0.5 * FROZEN_MIN * lim.max_rpm:
             return ""  # it follows; or it stands (the ESC's dead band; a rotor stuck there pushes ~nothing)
         return f"rpm frozen at {st.rpm} while the command swept {e_lo:.0f}..{e_hi:.0f}"
@@ -509,7 +510,7 @@ class HealthMonitor:
             st = self._status[j]
             if j == me or st is None or not tr.ok:
                 continue
-            pts = [x for x in tr.rpms if x[0] != st.t]
+            pts = [x[:2] for x in tr.rpms if x[0] != st.t]
             pts.append((st.t, st.rpm))
             at = []
             for t in times:  # its rpm as of each of my statuses (its newest status not after it)
@@ -525,6 +526,22 @@ class HealthMonitor:
                     moved[k] += 1
         return all(m >= FOLLOW_SIBLINGS for m in moved)
 
+    @staticmethod
+    def _lateness(tr: _Track) -> float:
+        """How much later than its usual the newest status came, s (it waited on the bus, or the
+        reader was late): on the line ``t = base + count·p`` of its ESC's report period ``p`` (the
+        median step between the statuses of the frozen check's window) through the earliest of
+        them, the newest one's lag behind the line minus their median lag; 0 before two."""
+        q = tr.rpms
+        steps = sorted((b[0] - a[0]) / (b[2] - a[2]) for a, b in pairwise(q) if b[2] > a[2])
+        if not steps:
+            return 0.0
+        p = steps[len(steps) // 2]  # the period: the median step (a late status lengthens one or two)
+        lags = [t - c * p for t, _, c in q]
+        base = min(lags)
+        late = sorted(x - base for x in lags)
+        return max(0.0, lags[-1] - base - late[len(late) // 2])
+
     def _frozen_fast(self, i: int, st, tr: _Track, d: float) -> str:
         """The fast frozen check (module docstring) at the siblings' delay ``d`` (s); "" when it
         passes or cannot judge. Needs the statuses recorded by :meth:`_frozen` first."""
@@ -537,11 +554,11 @@ class HealthMonitor:
         # every delay), so d measures that age more than the bus's latency; it gates the check
         # (None while the siblings' newest statuses fit no delay: a plant falling behind)
         period = tr.period if tr.period is not None else self._interval
-        reach = (tr.sib_first or 0.0) + self._interval + period + FAST_FROZEN_SLACK_S
+        reach = (tr.sib_first or 0.0) + self._interval + period + FAST_FROZEN_SLACK_S + self._lateness(tr)
         tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - reach - FAST_FROZEN_SPAN_S
         times: list[float] = []
         r_lo = r_hi = float(st.rpm)
-        for t, v in reversed(tr.rpms):  # newest first; a healthy rotor moves: out after a status or two
+        for t, v, _ in reversed(tr.rpms):  # newest first; a healthy rotor moves: out after a status or two
             if t < cut:
                 break
             r_lo, r_hi = min(r_lo, v), max(r_hi, v)
