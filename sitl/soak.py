@@ -24,10 +24,8 @@ from __future__ import annotations
 import json
 import os
 import re
-import subprocess
 import sys
 import tempfile
-import threading
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -147,44 +145,26 @@ def overrun_times(log_dir: Path, after: int) -> list[float]:
 
 
 class StallProbe:
-    """:mod:`sitl.stallprobe` as a child process, its stalls collected by a thread: (end, length)
-    pairs, s (real, monotonic), at most :attr:`KEEP`."""
+    """:mod:`sitl.stallprobe` as a child of the soak (a :class:`sitl.fullstack.Proc`: its own
+    session, ended with the soak even by SIGKILL, its output in ``stallprobe.log``); its stalls as
+    (end, length) pairs, s (real, monotonic)."""
 
-    KEEP = 100_000
-
-    def __init__(self) -> None:
-        self.gaps: list[tuple[float, float]] = []
-        self.how = "not started"
-        self.p = subprocess.Popen(
-            [sys.executable, "-m", "sitl.stallprobe"],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
-            text=True,
+    def __init__(self, run_dir: Path) -> None:
+        self.proc = Proc(
+            "stallprobe", [sys.executable, "-m", "sitl.stallprobe"], dict(os.environ), run_dir / "stallprobe.log"
         )
-        self._lock = threading.Lock()
-        threading.Thread(target=self._read, name="stallprobe", daemon=True).start()
 
-    def _read(self) -> None:
-        assert self.p.stdout is not None
-        for line in self.p.stdout:
-            if line.startswith("PROBE "):
-                self.how = line[6:].strip()
-            elif (gap := parse(line)) is not None and len(self.gaps) < self.KEEP:
-                with self._lock:
-                    self.gaps.append(gap)
+    @property
+    def how(self) -> str:
+        """How the probe was scheduled, as it said."""
+        return next((ln[6:].strip() for ln in list(self.proc.lines) if ln.startswith("PROBE ")), "not started")
 
     def between(self, m0: float, m1: float) -> list[tuple[float, float]]:
-        with self._lock:
-            return [g for g in self.gaps if m0 < g[0] <= m1]
+        gaps = (parse(ln) for ln in list(self.proc.lines))
+        return [g for g in gaps if g is not None and m0 < g[0] <= m1]
 
     def stop(self) -> None:
-        if self.p.poll() is None:
-            self.p.terminate()
-            try:
-                self.p.wait(5)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait(5)
+        self.proc.stop()
 
 
 def failsafes_after_arm(daemon: Proc) -> int:
@@ -277,7 +257,7 @@ def soak(
     rows: list[Sample] = []
     stopped = "completed"
     overruns0 = 0
-    probe = StallProbe()
+    probe = StallProbe(run_dir)
     try:
         plant, daemon, clock, gcs_port, _ = launch(
             scn, scenario, speedup, run_dir, log, realtime_priority=realtime_priority
