@@ -87,7 +87,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from itertools import pairwise
+from itertools import islice, pairwise
 from typing import Any
 
 import numpy as np
@@ -470,10 +470,9 @@ class HealthMonitor:
         c_lo = e_lo = math.inf
         c_hi = e_hi = -math.inf
         t_judged = st.t - latency
-        r_mid = 0.5 * (max(x[1] for x in q) + min(x[1] for x in q))
-        margin = 0.5 * FROZEN_MIN * lim.max_rpm
-        near = judged = 0  # band entries judged, and those within margin of the rotor's speed
-        for t, lo, hi, c, e in reversed(tr.band):
+        seen = 0  # band entries walked, newest first
+        for t, _, _, c, e in reversed(tr.band):
+            seen += 1
             if t <= t_judged:  # what the newest status reflects, whatever its latency up to L (min/max by hand)
                 if c < c_lo:
                     c_lo = c
@@ -483,21 +482,23 @@ class HealthMonitor:
                     e_lo = e
                 if e > e_hi:
                     e_hi = e
-                judged += 1
-                if lo - margin <= r_mid <= hi + margin:
-                    near += 1
             if t <= start:
                 break
-        if 2 * near >= judged:
-            return ""  # the command sat at its speed half the time or more: a status sampled there shows it
         # the command must move (a quick rotor settles while the slow expected speed still drifts)
         # and the slowest accepted rotor would follow it by the expected speed's sweep
         sweep = min(c_hi - c_lo, e_hi - e_lo)
         if not sweep >= FROZEN_MIN * lim.max_rpm:
             return ""
-        r = [x[1] for x in q]
-        if max(r) - min(r) >= FROZEN_RATIO * sweep or max(abs(v) for v in r) < 0.5 * FROZEN_MIN * lim.max_rpm:
+        r_lo, r_hi = min(x[1] for x in q), max(x[1] for x in q)
+        if r_hi - r_lo >= FROZEN_RATIO * sweep or max(abs(r_lo), abs(r_hi)) < 0.5 * FROZEN_MIN * lim.max_rpm:
             return ""  # it follows; or it stands (the ESC's dead band; a rotor stuck there pushes ~nothing)
+        # last, as it fails most rarely: the command sat within margin of the rotor's speed in half
+        # the updates or more, and a status sampled there shows it (aliasing, not a fault)
+        r_mid, margin = 0.5 * (r_lo + r_hi), 0.5 * FROZEN_MIN * lim.max_rpm
+        judged = [(lo, hi) for t, lo, hi, _, _ in islice(reversed(tr.band), seen) if t <= t_judged]
+        near = sum(1 for lo, hi in judged if lo - margin <= r_mid <= hi + margin)
+        if 2 * near >= len(judged):
+            return ""
         return f"rpm frozen at {st.rpm} while the command swept {e_lo:.0f}..{e_hi:.0f}"
 
     def _siblings_moving(self, me: int, times: list[float]) -> bool:
@@ -553,20 +554,33 @@ class HealthMonitor:
         # the siblings' accepted delays end where their commands last changed (a held command fits
         # every delay), so d measures that age more than the bus's latency; it gates the check
         # (None while the siblings' newest statuses fit no delay: a plant falling behind)
+        # the newest statuses that stay within tol of each other (a healthy rotor moves: a status or
+        # two), before the reach, which costs more: the check needs FAST_FROZEN_STATUSES of them
+        # since the window's start and none since then outside them
+        tol = FAST_FROZEN_TOL * lim.max_rpm
+        run: list[tuple[float, float]] = []  # (t, rpm) newest first
+        r_lo = r_hi = float(st.rpm)
+        older = None  # the time of the status before the run
+        for t, v, _ in reversed(tr.rpms):
+            lo, hi = min(r_lo, v), max(r_hi, v)
+            if hi - lo > tol:
+                older = t
+                break
+            r_lo, r_hi = lo, hi
+            run.append((t, v))
+        if len(run) < FAST_FROZEN_STATUSES:
+            return ""
         period = tr.period if tr.period is not None else self._interval
         reach = (tr.sib_first or 0.0) + self._interval + period + FAST_FROZEN_SLACK_S + self._lateness(tr)
-        tol, cut = FAST_FROZEN_TOL * lim.max_rpm, st.t - reach - FAST_FROZEN_SPAN_S
-        times: list[float] = []
-        r_lo = r_hi = float(st.rpm)
-        for t, v, _ in reversed(tr.rpms):  # newest first; a healthy rotor moves: out after a status or two
-            if t < cut:
-                break
-            r_lo, r_hi = min(r_lo, v), max(r_hi, v)
-            if r_hi - r_lo > tol:
-                return ""
-            times.append(t)
+        cut = st.t - reach - FAST_FROZEN_SPAN_S
+        if older is not None and older >= cut:
+            return ""  # it moved inside the window
+        run = [x for x in run if x[0] >= cut]
+        times = [t for t, _ in run]
         if len(times) < FAST_FROZEN_STATUSES:
             return ""
+        rpms = [float(st.rpm)] + [v for _, v in run]
+        r_lo, r_hi = min(rpms), max(rpms)
         if max(abs(r_lo), abs(r_hi)) < 0.5 * FROZEN_MIN * lim.max_rpm:
             return ""  # it stands (the ESC's dead band)
         # the newest status must be explained by no command it may show: every band (command to
