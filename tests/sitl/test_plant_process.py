@@ -284,6 +284,29 @@ async def _stall(rig: Rig, p, real_s: float, *, daemon_too: bool) -> tuple[float
     return t0, t1
 
 
+def _truth_time(path: str) -> float:
+    """The plant's own simulated time in its truth log's last complete row (s; -inf before one)."""
+    with open(path, "rb") as f:
+        f.seek(0, os.SEEK_END)
+        f.seek(max(0, f.tell() - 4096))
+        lines = f.read().split(b"\n")
+    for line in reversed(lines[:-1]):  # the last element is a row still being written, or b""
+        with contextlib.suppress(ValueError):
+            return float(line.split(b",", 1)[0])
+    return -math.inf
+
+
+async def _plant_reaches(p, t_sim: float, patience_real: float = 30.0) -> None:
+    """Wait (commanding on) until the plant has integrated up to ``t_sim`` (s): on a loaded
+    machine it runs behind the shared clock, and the rig's zero command at its exit would land
+    inside a window judged on the plant's time (a loaded run failed so: thrust 0 from 6.0 s with
+    the rig gone at 6.54 s on the clock)."""
+    deadline = time.monotonic() + patience_real
+    while _truth_time(p.ready["truth_log"]) < t_sim:
+        assert time.monotonic() < deadline, f"the plant did not reach {t_sim} s in {patience_real} s real"
+        await asyncio.sleep(0.05)
+
+
 def _obeyed_through(log, t0: float, t1: float, thrust: float) -> np.ndarray:
     t = log["t"]
     during = (t > t0) & (t < t1 + 0.5)
@@ -305,6 +328,7 @@ def test_a_plant_that_stalls_alone_does_not_time_its_escs_out(plant, tmp_path):
             await rig.until(4.0)
             stall = await _stall(rig, p, 0.15, daemon_too=False)
             await rig.until(stall[1] + 1.0)
+            await _plant_reaches(p, stall[1] + 0.6)  # past the window judged, _obeyed_through
             return stall
 
     t0, t1 = run(go())
@@ -328,6 +352,7 @@ def test_a_machine_stall_shorter_than_the_floor_does_not_time_the_escs_out(plant
             for _ in range(3):  # a busy machine may stretch one past the floor's margin: try again
                 stalls.append(await _stall(rig, p, 0.06, daemon_too=True))
                 await rig.until(stalls[-1][1] + 1.5)
+                await _plant_reaches(p, stalls[-1][1] + 0.6)
                 if stalls[-1][1] - stalls[-1][0] <= 0.85:
                     break
             return stalls
