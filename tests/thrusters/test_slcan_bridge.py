@@ -118,7 +118,14 @@ def test_roundtrip_between_processes(pty):
                     break
             else:
                 pytest.fail(f"no status from the child process: {drv.stats}")
-            assert drv.stats.bad_frames == 0 and drv.bus_ok
+            # python-can's slcan writes with the driver's send_timeout_s (5 ms): on a loaded machine the child may not
+            # read the pty for longer, and a send fails (a loaded suite run: send_errors=1). The
+            # driver must clear bus_ok at the next send that goes through, not latch it
+            deadline = time.monotonic() + 5.0
+            while not drv.bus_ok and time.monotonic() < deadline:
+                time.sleep(0.01)
+                drv.command(THRUSTS_N)
+            assert drv.stats.bad_frames == 0 and drv.bus_ok, drv.stats
     finally:
         child.terminate()
         child.wait(timeout=10)
