@@ -192,6 +192,8 @@ def test_mavsdk_flies_the_daemon(tmp_path):
         _wait(lambda: tel.flight_mode() == FlightMode.MISSION, 5, "MISSION in the heartbeat")
         _wait(mis.is_mission_finished, 180, f"mission finished (progress {progress})")
         assert mis.mission_progress().current == 3 and mis.mission_progress().total == 3
+        # the subscription's callbacks may lag the query on a loaded machine (a loaded run saw 0, 1, 2 only)
+        _wait(lambda: bool(progress) and progress[-1][0] == 3, 10, f"progress 3 of 3 in the stream ({progress})")
         reached = [c for c, _t in progress]
         assert reached == sorted(reached) and {1, 2, 3} <= set(reached), progress  # each item in turn
         end = tel.position_velocity_ned().position
