@@ -29,8 +29,20 @@ def pty():
 IFACES = ["slcan", "auv_slcan"]
 
 
-def slcan_options(path: str, interface: str = "slcan") -> dict:
-    return {"interface": interface, "channel": path, "bitrate": 1_000_000}
+def slcan_options(path: str, interface: str = "slcan", send_timeout_s: float | None = None) -> dict:
+    opts = {"interface": interface, "channel": path, "bitrate": 1_000_000}
+    if send_timeout_s is not None:
+        opts["send_timeout_s"] = send_timeout_s
+    return opts
+
+
+# pyserial's write with a write timeout raises "Write timeout" after a COMPLETE os.write when the
+# timeout expired meanwhile (it checks the clock after writing), and python-can's slcan passes the
+# driver's send_timeout_s (5 ms) down as that timeout: a test process preempted for 5 ms between
+# the two counts a frame that went out as a send error (a loaded suite run: send_errors=1 in the
+# in-process round trip). The round trips check what arrives, not the timing, so they give the
+# write the option's longest timeout.
+ROUNDTRIP_SEND_TIMEOUT_S = 1.0
 
 
 @pytest.mark.parametrize("iface", IFACES)
@@ -72,7 +84,7 @@ def test_roundtrip_over_slcan_pty(pty, iface):
     dev = SlcanDeviceBus(pty.master_fd)
     try:
         emu = make_emulator(dev)
-        drv = DroneCanThrusters("thr", slcan_options(pty.slave_path, iface))
+        drv = DroneCanThrusters("thr", slcan_options(pty.slave_path, iface, ROUNDTRIP_SEND_TIMEOUT_S))
         drv.open()
         check_roundtrip(drv, emu)
         drv.shutdown()
@@ -119,7 +131,8 @@ def test_roundtrip_between_processes(pty):
             else:
                 pytest.fail(f"no status from the child process: {drv.stats}")
             # python-can's slcan writes with the driver's send_timeout_s (5 ms): on a loaded machine the child may not
-            # read the pty for longer, and a send fails (a loaded suite run: send_errors=1). The
+            # read the pty for longer, or this process is preempted inside pyserial's write (see
+            # ROUNDTRIP_SEND_TIMEOUT_S), and a send fails (a loaded suite run: send_errors=1). The
             # driver must clear bus_ok at the next send that goes through, not latch it
             deadline = time.monotonic() + 5.0
             while not drv.bus_ok and time.monotonic() < deadline:
