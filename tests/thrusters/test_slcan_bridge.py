@@ -40,8 +40,8 @@ def slcan_options(path: str, interface: str = "slcan", send_timeout_s: float | N
 # timeout expired meanwhile (it checks the clock after writing), and python-can's slcan passes the
 # driver's send_timeout_s (5 ms) down as that timeout: a test process preempted for 5 ms between
 # the two counts a frame that went out as a send error (a loaded suite run: send_errors=1 in the
-# in-process round trip). The round trips check what arrives, not the timing, so they give the
-# write the option's longest timeout.
+# in-process round trip). That round trip checks what arrives, not the timing, so it gives the
+# write the option's longest timeout (the one between processes keeps 5 ms and checks recovery).
 ROUNDTRIP_SEND_TIMEOUT_S = 1.0
 
 
